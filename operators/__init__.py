@@ -1,0 +1,17 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Everything that imports bpy: panels, operators, preferences."""
+import bpy
+
+from . import panel
+
+_modules = (panel,)
+
+
+def register():
+    for m in _modules:
+        m.register()
+
+
+def unregister():
+    for m in reversed(_modules):
+        m.unregister()

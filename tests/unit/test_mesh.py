@@ -1,0 +1,121 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""SurfaceMesh validation: every bad input is a clear ContactEditError."""
+import numpy as np
+import pytest
+
+from contact_edit_ext.contact_edit import ContactEditError, SurfaceMesh
+
+from surfaces import grid, icosphere, torus
+
+TET_V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1.0]])
+TET_F = np.array([[0, 2, 1], [0, 1, 3], [1, 2, 3], [0, 3, 2]])
+
+
+def test_valid_meshes_and_queries():
+    V, F = icosphere(3)
+    m = SurfaceMesh(V, F)
+    assert m.n_faces == len(F)
+    rng = np.random.default_rng(0)
+    f = rng.integers(0, m.n_faces, 50)
+    b = rng.dirichlet([1, 1, 1], 50)
+    P = m.positions(f, b)
+    f2, b2 = m.closest_points(P)
+    assert np.abs(m.positions(f2, b2) - P).max() < 1e-12
+    N = m.normals(f, b)
+    assert np.abs(np.linalg.norm(N, axis=1) - 1).max() < 1e-12
+    assert (np.einsum("ij,ij->i", N, P) > 0.99).all()   # outward on the unit sphere
+    edges = np.linalg.norm(V[F[:, [1, 2, 0]]] - V[F], axis=2)
+    assert m.mean_edge_length == pytest.approx(edges.mean())
+    SurfaceMesh(*torus())
+    SurfaceMesh(*grid(10))          # boundaries are fine
+
+
+def _expect(V, F, *words):
+    V0, F0 = np.array(V, float).copy(), np.array(F).copy()
+    with pytest.raises(ContactEditError) as err:
+        SurfaceMesh(V, F)
+    msg = str(err.value)
+    for w in words:
+        assert w in msg, msg
+    assert np.array_equal(np.asarray(V), V0, equal_nan=True) and np.array_equal(np.asarray(F), F0)
+
+
+def test_out_of_range_index():
+    F = TET_F.copy()
+    F[2, 1] = 7
+    _expect(TET_V, F, "Face 2", "outside")
+
+
+def test_repeated_index():
+    F = TET_F.copy()
+    F[1] = [0, 1, 1]
+    _expect(TET_V, F, "Face 1", "repeats")
+
+
+def test_zero_length_edge():
+    V = np.vstack([TET_V, TET_V[1]])       # vertex 4 duplicates vertex 1
+    F = np.vstack([TET_F, [[1, 4, 3]]])
+    _expect(V, F, "Zero-length edge", "1", "4")
+
+
+def test_degenerate_face():
+    V = np.vstack([TET_V, [[0.5, 0.5, 0]]])     # on the segment 1-2
+    F = np.array([[1, 4, 2]])
+    _expect(V, F, "degenerate", "Face 0")
+
+
+def test_duplicate_face():
+    F = np.vstack([TET_F, TET_F[2]])
+    _expect(TET_V, F, "duplicates face 2")
+
+
+def test_non_manifold_edge():
+    V = np.vstack([TET_V, [[1, 1, 0.0]]])
+    F = np.vstack([TET_F, [[1, 4, 2]]])          # third face on edge 1-2
+    _expect(V, F, "Non-manifold edge")
+
+
+def test_inconsistent_orientation():
+    F = TET_F.copy()
+    F[3] = F[3][[0, 2, 1]]
+    _expect(TET_V, F, "orientation")
+
+
+def test_non_manifold_vertex():
+    # two tetrahedra sharing only vertex 0
+    V = np.vstack([TET_V, -TET_V[1:]])
+    F2 = TET_F.copy()
+    F2[F2 > 0] += 3
+    F2 = F2[:, [0, 2, 1]]
+    _expect(V, np.vstack([TET_F, F2]), "Non-manifold vertex 0")
+
+
+def test_nan_and_shape():
+    V = TET_V.copy()
+    V[2, 1] = np.nan
+    _expect(V, TET_F, "Vertex 2", "non-finite")
+    _expect(TET_V[:, :2], TET_F, "shape")
+    _expect(TET_V, np.zeros((0, 3), int), "no faces")
+
+
+def test_from_soup_welds_and_keeps_faces():
+    V = np.vstack([TET_V, TET_V[1], [[9, 9, 9]]])   # duplicate of 1, and a loose vertex
+    F = TET_F.copy()
+    F[2] = [4, 2, 3]                                # uses the duplicate
+    m, vmap = SurfaceMesh.from_soup(V, F)
+    assert m.n_vertices == 4 and m.n_faces == 4
+    assert vmap[4] == vmap[1] and vmap[5] == -1
+    assert np.allclose(m.V[m.F], V[F])              # same faces, same corners
+
+
+def test_fingerprint_and_bad_points():
+    m = SurfaceMesh(TET_V, TET_F)
+    m2 = SurfaceMesh(TET_V * 2, TET_F)
+    assert m.fingerprint == m2.fingerprint           # topology, not positions
+    assert m.fingerprint != SurfaceMesh(TET_V, TET_F[:, [0, 2, 1]]).fingerprint
+    with pytest.raises(ContactEditError, match="face 9"):
+        m.check_points([9], [[1, 0, 0]])
+    with pytest.raises(ContactEditError, match="sum to 1"):
+        m.check_points([0], [[0.5, 0.9, 0]])
+    with pytest.raises(ContactEditError, match="NaN"):
+        m.check_points([0], [[np.nan, 0, 1]])
