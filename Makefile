@@ -1,0 +1,33 @@
+# ContactEdit — see README.md.  Everything installs itself into .venv.
+PYTHON ?= python3.11
+VENV   := .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed
+PYTHONS ?= 311 313
+
+.PHONY: demo test test-blender build bench clean
+
+$(STAMP): requirements-dev.txt requirements-ext.txt
+	@command -v $(PYTHON) >/dev/null || { echo "Python 3.11 is required (bpy 5.0.1 is built for it): install python3.11 or run 'make PYTHON=/path/to/python3.11 ...'"; exit 1; }
+	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -r requirements-dev.txt
+	@touch $(STAMP)
+
+demo: $(STAMP)
+	$(PY) scripts/demo.py --out out
+
+test: $(STAMP)
+	$(PY) -m pytest -q tests
+
+test-blender: $(STAMP)
+	$(PY) -m pytest -q tests/blender
+
+build: $(STAMP)
+	$(PY) scripts/build_extension.py --pythons $(PYTHONS)
+
+bench: $(STAMP)
+	$(PY) bench/core.py --write docs/benchmarks.md
+
+clean:
+	rm -rf build dist out .pytest_cache

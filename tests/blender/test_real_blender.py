@@ -1,0 +1,64 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Tier (c): the real Blender 4.3 and 5.2 binaries in the chroots that
+../shared/tools/blender_root_setup.sh builds.  Skipped when a chroot is absent
+(run `sudo ../shared/tools/blender_root_setup.sh [--suite sid]` to create them)."""
+import json
+import os
+import pathlib
+import subprocess
+import sys
+
+import pytest
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+RUN = ROOT.parent / "shared" / "tools" / "blender_run.sh"
+CHROOTS = {"4.3": ("/opt/blender-root", "313"), "5.2": ("/opt/blender-sid", "314")}
+
+
+def _available(root):
+    return os.path.isfile(os.path.join(root, "usr/bin/blender")) and RUN.exists() and os.geteuid() == 0
+
+
+present = {k: v for k, v in CHROOTS.items() if _available(v[0])}
+
+
+def _run(root, args, env, timeout=600):
+    cmd = ["bash", str(RUN), "--root", root, "--project", str(ROOT), "--", *args]
+    return subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=timeout)
+
+
+@pytest.mark.parametrize("version", sorted(CHROOTS))
+def test_installed_extension_transfers_in_real_blender(version, tmp_path):
+    if version not in present:
+        pytest.skip(f"no Blender {version} chroot at {CHROOTS[version][0]}")
+    root = CHROOTS[version][0]
+    zip_path = _zip(tmp_path)
+    env = dict(os.environ, BLENDER_USER_EXTENSIONS=str(tmp_path / "ext"),
+               BLENDER_USER_CONFIG=str(tmp_path / "config"))
+    r = _run(root, ["blender", "--command", "extension", "install-file", "--enable", "-r", "user_default",
+                    str(zip_path)], env)
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    r = _run(root, ["blender", "--background", "--factory-startup", "--python",
+                    str(ROOT / "tests" / "blender" / "core_in_blender.py")], env)
+    lines = [l for l in r.stdout.splitlines() if l.startswith("RESULT ")]
+    assert lines, r.stdout[-3000:] + r.stderr[-3000:]
+    out = json.loads(lines[-1][7:])
+    assert out["blender"].startswith(version)
+    assert out["panel_registered"] and out["panel_unregistered"]
+    assert out["transferred"] == 300
+    assert out["on_target_radius_err"] < 0.01        # faceted radius-2 icosphere
+    assert out["roundtrip_max_err_h"] < 0.05
+
+
+_ZIP = {}
+
+
+def _zip(tmp_path):
+    if "zip" not in _ZIP:
+        out = tmp_path.parent / "dist_blender"
+        out.mkdir(exist_ok=True)
+        pys = sorted({v[1] for v in present.values()})
+        subprocess.run([sys.executable, str(ROOT / "scripts" / "build_extension.py"), "--pythons", *pys,
+                        "--platforms", "linux-x64", "--out", str(out)], check=True)
+        _ZIP["zip"] = next(out.glob("contact_edit-*-linux_x64.zip"))
+    return _ZIP["zip"]
