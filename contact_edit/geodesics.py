@@ -29,14 +29,16 @@ class Trace:
     paths: list = None      # optional: per trace (points (p,3), segment faces (p-1,))
 
 
+_MAX_ITER = 2 ** 62
+
+
 def _polylines(mesh, faces, bary, dirs, lengths):
-    tr = mesh.tracer
+    # the bound C++ tracer directly: potpourri3d's wrapper only re-wraps arrays
+    tr = mesh.tracer.bound_tracer
+    vec = dirs * lengths[:, None]
     out = []
-    for f, b, d, L in zip(faces.tolist(), bary, dirs, lengths.tolist()):
-        if L <= 0.0:
-            out.append(None)
-        else:
-            out.append(tr.trace_geodesic_from_face(f, b, d * L))
+    for f, b, d, L in zip(faces.tolist(), bary, vec, lengths.tolist()):
+        out.append(None if L <= 0.0 else tr.trace_geodesic_from_face(f, b, d, _MAX_ITER))
     return out
 
 
@@ -65,6 +67,8 @@ def trace(mesh, faces, bary, dirs, lengths, paths=False):
     offs = np.zeros(k + 1, np.int64)
     np.cumsum(counts, out=offs[1:])
 
+    if k < 16:
+        return _recover_by_aabb(mesh, faces, dirs, lengths, pts, offs, counts, paths)
     # walk the crossings: interior polyline point j lies on an edge of the current face
     nb = mesh.face_neighbors
     M = mesh.bary_matrices
@@ -128,6 +132,62 @@ def trace(mesh, faces, bary, dirs, lengths, paths=False):
     d_end /= np.maximum(np.linalg.norm(d_end, axis=1, keepdims=True), 1e-300)
     hit = travelled < lengths * (1.0 - 1e-7) - 1e-12 * h
     res = Trace(cur, endb, d_end, travelled, hit)
+    if paths:
+        res.paths = [(pts[offs[i]:offs[i + 1]], seg_faces[offs[i]:offs[i + 1] - 1]) for i in range(k)]
+    return res
+
+
+def _recover_by_aabb(mesh, faces, dirs, lengths, pts, offs, counts, paths):
+    """End state of a few (possibly long) traces: one batched AABB query on
+    segment midpoints instead of a sequential walk over many crossings."""
+    k = len(faces)
+    h = mesh.mean_edge_length
+    seg = pts[1:] - pts[:-1]
+    seglen = np.linalg.norm(seg, axis=1)
+    within = np.ones(len(seg), bool)
+    within[offs[1:-1] - 1] = False                 # between two polylines
+    seglen[~within] = 0.0
+    last = offs[1:] - 2
+    if paths:
+        want = np.flatnonzero(within)
+    else:
+        # the last segment that is not ~0 (a ~0 one right after a crossing has no face of its own)
+        want = last.copy()
+        for i in range(k):
+            j = last[i]
+            while j > offs[i] and seglen[j] <= 1e-9 * h:
+                j -= 1
+            want[i] = j
+    mid = 0.5 * (pts[want] + pts[want + 1])
+    _, fw, _ = mesh.aabb.squared_distance(mesh.V, mesh.F, mid)
+    fw = fw.astype(np.int64)
+    if paths:
+        seg_faces = np.empty(len(pts), np.int64)
+        seg_faces[want] = fw
+        endf = seg_faces[last]
+        use = last.copy()
+        for i in range(k):             # face of the last non-tiny segment
+            j = last[i]
+            while j > offs[i] and seglen[j] <= 1e-9 * h:
+                j -= 1
+            use[i] = j
+        endf = seg_faces[use]
+    else:
+        endf, use = fw, want
+    zero = counts == 2
+    zero &= np.array([p <= 0 for p in lengths])
+    endf = np.where(zero, faces, endf)
+    end = pts[offs[1:] - 1]
+    endb = np.clip(mesh.barycentric(endf, end), 0.0, None)
+    endb /= endb.sum(axis=1, keepdims=True)
+    ul = seglen[use]
+    d_end = np.where((ul > 1e-9 * h)[:, None], seg[use] / np.maximum(ul, 1e-300)[:, None], dirs)
+    N = mesh.face_normals[endf]
+    d_end = d_end - np.einsum("ij,ij->i", d_end, N)[:, None] * N
+    d_end /= np.maximum(np.linalg.norm(d_end, axis=1, keepdims=True), 1e-300)
+    travelled = np.add.reduceat(np.append(seglen, 0.0), offs[:-1])[:k]
+    hit = travelled < lengths * (1.0 - 1e-7) - 1e-12 * h
+    res = Trace(endf, endb, d_end, travelled, hit)
     if paths:
         res.paths = [(pts[offs[i]:offs[i + 1]], seg_faces[offs[i]:offs[i + 1] - 1]) for i in range(k)]
     return res
