@@ -129,6 +129,7 @@ def main(argv=None):
     import mathutils
     cam.rotation_euler = mathutils.Vector(d.tolist()).to_track_quat("-Z", "Y").to_euler()
     cam_data.lens = 50
+    cam_data.clip_start = 0.001          # the scene is a few centimetres across
     scene.camera = cam
     light = bpy.data.objects.new("Sun", bpy.data.lights.new("Sun", "SUN"))
     light.data.energy = 4.0
