@@ -148,35 +148,25 @@ def _recover_by_aabb(mesh, faces, dirs, lengths, pts, offs, counts, paths):
     within[offs[1:-1] - 1] = False                 # between two polylines
     seglen[~within] = 0.0
     last = offs[1:] - 2
-    if paths:
-        want = np.flatnonzero(within)
-    else:
-        # the last segment that is not ~0 (a ~0 one right after a crossing has no face of its own)
-        want = last.copy()
-        for i in range(k):
-            j = last[i]
-            while j > offs[i] and seglen[j] <= 1e-9 * h:
-                j -= 1
-            want[i] = j
+    # per trace, the last segment that is not ~0 (a ~0 one right after a
+    # crossing has no face of its own)
+    use = last.copy()
+    for i in range(k):
+        j = last[i]
+        while j > offs[i] and seglen[j] <= 1e-9 * h:
+            j -= 1
+        use[i] = j
+    want = np.flatnonzero(within) if paths else use
     mid = 0.5 * (pts[want] + pts[want + 1])
     _, fw, _ = mesh.aabb.squared_distance(mesh.V, mesh.F, mid)
     fw = fw.astype(np.int64)
     if paths:
         seg_faces = np.empty(len(pts), np.int64)
         seg_faces[want] = fw
-        endf = seg_faces[last]
-        use = last.copy()
-        for i in range(k):             # face of the last non-tiny segment
-            j = last[i]
-            while j > offs[i] and seglen[j] <= 1e-9 * h:
-                j -= 1
-            use[i] = j
         endf = seg_faces[use]
     else:
-        endf, use = fw, want
-    zero = counts == 2
-    zero &= np.array([p <= 0 for p in lengths])
-    endf = np.where(zero, faces, endf)
+        endf = fw
+    endf = np.where((counts == 2) & (lengths <= 0), faces, endf)    # zero-length traces
     end = pts[offs[1:] - 1]
     endb = np.clip(mesh.barycentric(endf, end), 0.0, None)
     endb /= endb.sum(axis=1, keepdims=True)

@@ -146,8 +146,8 @@ def _fan_angle(mesh, fan, f, d):
         score = (ff == f, inside, float(np.linalg.norm(dp)))
         if inside and (best is None or score > best[0]):
             best = (score, fan.offsets[i] + min(max(beta, 0.0), width))
-    if best is None:     # outside every wedge (boundary vertex): nearest boundary side
-        return 0.0 if fan.boundary else 0.0
+    if best is None:     # outside every wedge (only at a boundary vertex): its first side
+        return 0.0
     return best[1] * fan.scale
 
 

@@ -17,15 +17,20 @@ core = importlib.import_module(mod + ".contact_edit")
 import potpourri3d  # noqa: E402
 out["potpourri3d"] = potpourri3d.__file__
 
+
+
+def surface_of(me):
+    """SurfaceMesh of a Blender mesh's loop triangles (bulk foreach_get)."""
+    me.calc_loop_triangles()
+    V = np.zeros(len(me.vertices) * 3)
+    me.vertices.foreach_get("co", V)
+    F = np.zeros(len(me.loop_triangles) * 3, np.int32)
+    me.loop_triangles.foreach_get("vertices", F)
+    return core.SurfaceMesh(V.reshape(-1, 3), F.reshape(-1, 3))
+
+
 bpy.ops.mesh.primitive_ico_sphere_add(subdivisions=5, radius=1.0)
-ob = bpy.context.active_object
-me = ob.data
-me.calc_loop_triangles()
-V = np.zeros(len(me.vertices) * 3)
-me.vertices.foreach_get("co", V)
-F = np.zeros(len(me.loop_triangles) * 3, np.int32)
-me.loop_triangles.foreach_get("vertices", F)
-sphere = core.SurfaceMesh(V.reshape(-1, 3), F.reshape(-1, 3))
+sphere = surface_of(bpy.context.active_object.data)
 f, b = sphere.closest_points(np.array([[0.0, 0.0, 1.0]]))
 rng = np.random.default_rng(1)
 P = np.column_stack([rng.uniform(-0.3, 0.3, 300), rng.uniform(-0.15, 0.15, 300), np.ones(300)])
@@ -33,13 +38,7 @@ P /= np.linalg.norm(P, axis=1, keepdims=True)
 pf, pb = sphere.closest_points(P)
 patch = core.AEPatch.from_points(sphere, pf, pb)
 bpy.ops.mesh.primitive_ico_sphere_add(subdivisions=4, radius=2.0, location=(5, 0, 0))
-big = bpy.context.active_object.data
-big.calc_loop_triangles()
-V2 = np.zeros(len(big.vertices) * 3)
-big.vertices.foreach_get("co", V2)
-F2 = np.zeros(len(big.loop_triangles) * 3, np.int32)
-big.loop_triangles.foreach_get("vertices", F2)
-target = core.SurfaceMesh(V2.reshape(-1, 3), F2.reshape(-1, 3))
+target = surface_of(bpy.context.active_object.data)
 s = target.closest_points([[0, 0, 2.0]])
 t = target.closest_points([[0.3, 0, 2.0]])
 moved = patch.transfer(target, (s[0][0], s[1][0]), (t[0][0], t[1][0]))
