@@ -6,7 +6,6 @@ median times (ms) and ratios to the budgets; ``--write FILE`` also writes it
 as Markdown with the machine it ran on.  Not a test: nothing is asserted.
 """
 import argparse
-import importlib.util
 import pathlib
 import platform
 import statistics
@@ -17,11 +16,10 @@ import numpy as np
 from scipy.spatial import ConvexHull
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-spec = importlib.util.spec_from_file_location("contact_edit_ext", ROOT / "__init__.py",
-                                              submodule_search_locations=[str(ROOT)])
-ext = importlib.util.module_from_spec(spec)
-sys.modules["contact_edit_ext"] = ext
-spec.loader.exec_module(ext)
+sys.path.insert(0, str(ROOT / "scripts"))
+from extpath import load_extension  # noqa: E402
+
+load_extension()
 from contact_edit_ext.contact_edit import AEPatch, SurfaceMesh, tangent  # noqa: E402
 from contact_edit_ext.contact_edit.ae import axis_through, default_axis_points, _patch_region  # noqa: E402
 

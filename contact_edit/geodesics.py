@@ -66,9 +66,11 @@ def trace(mesh, faces, bary, dirs, lengths, paths=False):
         raise ContactEditError("Geodesic tracing produced NaN (is the mesh valid?)")
     offs = np.zeros(k + 1, np.int64)
     np.cumsum(counts, out=offs[1:])
-
+    seg = pts[1:] - pts[:-1]
+    seglen = np.linalg.norm(seg, axis=1)
+    seglen[offs[1:-1] - 1] = 0.0                    # between two polylines, not a segment
     if k < 16:
-        return _recover_by_aabb(mesh, faces, dirs, lengths, pts, offs, counts, paths)
+        return _recover_by_aabb(mesh, faces, dirs, lengths, pts, offs, counts, seg, seglen, paths)
     # walk the crossings: interior polyline point j lies on an edge of the current face
     nb = mesh.face_neighbors
     M = mesh.bary_matrices
@@ -97,7 +99,7 @@ def trace(mesh, faces, bary, dirs, lengths, paths=False):
     end = pts[offs[1:] - 1]
     endb = mesh.barycentric(cur, end)
     # validate: the end point must lie in the final face; otherwise ask the AABB
-    X, Y, N = mesh.face_frames
+    N = mesh.face_normals
     off_plane = np.abs(np.einsum("ij,ij->i", end - V0[cur], N[cur]))
     h = mesh.mean_edge_length
     bad = np.flatnonzero((endb.min(axis=1) < -1e-6) | (off_plane > 1e-6 * h))
@@ -107,16 +109,9 @@ def trace(mesh, faces, bary, dirs, lengths, paths=False):
         cur[bad] = fb
         prev[bad] = -1
         endb[bad] = mesh.barycentric(cur[bad], end[bad])
-    endb = np.clip(endb, 0.0, None)
-    endb /= endb.sum(axis=1, keepdims=True)
-
-    seg = pts[1:] - pts[:-1]
-    seglen = np.linalg.norm(seg, axis=1)
-    seglen[offs[1:-1] - 1] = 0.0                    # between two polylines
-    travelled = np.add.reduceat(np.append(seglen, 0.0), offs[:-1])[:k] if k else np.zeros(0)
     last = offs[1:] - 2                             # index of the last segment's start
-    last_len = seglen[last] if k else np.zeros(0)
-    d_end = seg[last] / np.where(last_len > 0, last_len, 1.0)[:, None] if k else np.zeros((0, 3))
+    last_len = seglen[last]
+    d_end = seg[last] / np.where(last_len > 0, last_len, 1.0)[:, None]
     tiny = last_len <= 1e-9 * h
     # a ~0 last segment right after a crossing: use the previous segment, hinged
     hing = np.flatnonzero(tiny & (counts >= 3) & (prev >= 0))
@@ -126,27 +121,34 @@ def trace(mesh, faces, bary, dirs, lengths, paths=False):
         _, d_end[hing] = tangent.hinge(mesh, prev[hing], prev_edge[hing], dp)
     rest = np.flatnonzero(tiny & ~np.isin(np.arange(k), hing))
     d_end[rest] = dirs[rest]
-    # keep the direction in the end face's plane
-    Nc = N[cur]
-    d_end = d_end - np.einsum("ij,ij->i", d_end, Nc)[:, None] * Nc
+    return _result(mesh, cur, endb, d_end, seglen, lengths, pts, offs, seg_faces)
+
+
+def _result(mesh, endf, endb, d_end, seglen, lengths, pts, offs, seg_faces):
+    """Shared end of both recoveries: clean barycentrics, keep the end
+    direction in the end face's plane, length travelled, boundary flag, paths."""
+    k = len(endf)
+    h = mesh.mean_edge_length
+    endb = np.clip(endb, 0.0, None)
+    endb /= endb.sum(axis=1, keepdims=True)
+    N = mesh.face_normals[endf]
+    d_end = d_end - np.einsum("ij,ij->i", d_end, N)[:, None] * N
     d_end /= np.maximum(np.linalg.norm(d_end, axis=1, keepdims=True), 1e-300)
+    travelled = np.add.reduceat(np.append(seglen, 0.0), offs[:-1])[:k] if k else np.zeros(0)
     hit = travelled < lengths * (1.0 - 1e-7) - 1e-12 * h
-    res = Trace(cur, endb, d_end, travelled, hit)
-    if paths:
+    res = Trace(endf, endb, d_end, travelled, hit)
+    if seg_faces is not None:
         res.paths = [(pts[offs[i]:offs[i + 1]], seg_faces[offs[i]:offs[i + 1] - 1]) for i in range(k)]
     return res
 
 
-def _recover_by_aabb(mesh, faces, dirs, lengths, pts, offs, counts, paths):
+def _recover_by_aabb(mesh, faces, dirs, lengths, pts, offs, counts, seg, seglen, paths):
     """End state of a few (possibly long) traces: one batched AABB query on
     segment midpoints instead of a sequential walk over many crossings."""
     k = len(faces)
     h = mesh.mean_edge_length
-    seg = pts[1:] - pts[:-1]
-    seglen = np.linalg.norm(seg, axis=1)
     within = np.ones(len(seg), bool)
     within[offs[1:-1] - 1] = False                 # between two polylines
-    seglen[~within] = 0.0
     last = offs[1:] - 2
     # per trace, the last segment that is not ~0 (a ~0 one right after a
     # crossing has no face of its own)
@@ -160,6 +162,7 @@ def _recover_by_aabb(mesh, faces, dirs, lengths, pts, offs, counts, paths):
     mid = 0.5 * (pts[want] + pts[want + 1])
     _, fw, _ = mesh.aabb.squared_distance(mesh.V, mesh.F, mid)
     fw = fw.astype(np.int64)
+    seg_faces = None
     if paths:
         seg_faces = np.empty(len(pts), np.int64)
         seg_faces[want] = fw
@@ -167,26 +170,10 @@ def _recover_by_aabb(mesh, faces, dirs, lengths, pts, offs, counts, paths):
     else:
         endf = fw
     endf = np.where((counts == 2) & (lengths <= 0), faces, endf)    # zero-length traces
-    end = pts[offs[1:] - 1]
-    endb = np.clip(mesh.barycentric(endf, end), 0.0, None)
-    endb /= endb.sum(axis=1, keepdims=True)
+    endb = mesh.barycentric(endf, pts[offs[1:] - 1])
     ul = seglen[use]
     d_end = np.where((ul > 1e-9 * h)[:, None], seg[use] / np.maximum(ul, 1e-300)[:, None], dirs)
-    N = mesh.face_normals[endf]
-    d_end = d_end - np.einsum("ij,ij->i", d_end, N)[:, None] * N
-    d_end /= np.maximum(np.linalg.norm(d_end, axis=1, keepdims=True), 1e-300)
-    travelled = np.add.reduceat(np.append(seglen, 0.0), offs[:-1])[:k]
-    hit = travelled < lengths * (1.0 - 1e-7) - 1e-12 * h
-    res = Trace(endf, endb, d_end, travelled, hit)
-    if paths:
-        res.paths = [(pts[offs[i]:offs[i + 1]], seg_faces[offs[i]:offs[i + 1] - 1]) for i in range(k)]
-    return res
-
-
-def trace_angles(mesh, faces, bary, ref_dirs, angles, lengths, paths=False):
-    """Trace from points in direction ``ref_dirs`` rotated by ``angles``."""
-    f, b, d = tangent.rotate(mesh, faces, bary, ref_dirs, angles)
-    return trace(mesh, f, b, d, lengths, paths=paths)
+    return _result(mesh, endf, endb, d_end, seglen, lengths, pts, offs, seg_faces)
 
 
 # ---------------------------------------------------------------- shooting

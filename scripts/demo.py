@@ -7,7 +7,6 @@ AE patch, transfers it onto the ball (mirrored, two "clicks"), saves
 Cycles CPU image ``out/demo.png`` and prints a JSON summary.
 """
 import argparse
-import importlib.util
 import json
 import pathlib
 import sys
@@ -19,11 +18,8 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 
 def load_core():
-    spec = importlib.util.spec_from_file_location("contact_edit_ext", ROOT / "__init__.py",
-                                                  submodule_search_locations=[str(ROOT)])
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules["contact_edit_ext"] = mod
-    spec.loader.exec_module(mod)
+    from extpath import load_extension      # scripts/ is on sys.path when run as a script
+    load_extension()
     from contact_edit_ext import contact_edit
     return contact_edit
 

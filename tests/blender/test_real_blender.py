@@ -22,17 +22,29 @@ def _available(root):
 present = {k: v for k, v in CHROOTS.items() if _available(v[0])}
 
 
+@pytest.fixture(scope="session")
+def chroot_zip(tmp_path_factory):
+    """One linux zip with wheels for the Pythons of the chroots present."""
+    if not present:
+        pytest.skip("no Blender chroot present")
+    out = tmp_path_factory.mktemp("dist_blender")
+    pys = sorted({v[1] for v in present.values()})
+    subprocess.run([sys.executable, str(ROOT / "scripts" / "build_extension.py"), "--pythons", *pys,
+                    "--platforms", "linux-x64", "--out", str(out)], check=True)
+    return next(out.glob("contact_edit-*-linux_x64.zip"))
+
+
 def _run(root, args, env, timeout=600):
     cmd = ["bash", str(RUN), "--root", root, "--project", str(ROOT), "--", *args]
     return subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=timeout)
 
 
 @pytest.mark.parametrize("version", sorted(CHROOTS))
-def test_installed_extension_transfers_in_real_blender(version, tmp_path):
+def test_installed_extension_transfers_in_real_blender(version, chroot_zip, tmp_path):
     if version not in present:
         pytest.skip(f"no Blender {version} chroot at {CHROOTS[version][0]}")
     root = CHROOTS[version][0]
-    zip_path = _zip(tmp_path)
+    zip_path = chroot_zip
     env = dict(os.environ, BLENDER_USER_EXTENSIONS=str(tmp_path / "ext"),
                BLENDER_USER_CONFIG=str(tmp_path / "config"))
     r = _run(root, ["blender", "--command", "extension", "install-file", "--enable", "-r", "user_default",
@@ -48,17 +60,3 @@ def test_installed_extension_transfers_in_real_blender(version, tmp_path):
     assert out["transferred"] == 300
     assert out["on_target_radius_err"] < 0.01        # faceted radius-2 icosphere
     assert out["roundtrip_max_err_h"] < 0.05
-
-
-_ZIP = {}
-
-
-def _zip(tmp_path):
-    if "zip" not in _ZIP:
-        out = tmp_path.parent / "dist_blender"
-        out.mkdir(exist_ok=True)
-        pys = sorted({v[1] for v in present.values()})
-        subprocess.run([sys.executable, str(ROOT / "scripts" / "build_extension.py"), "--pythons", *pys,
-                        "--platforms", "linux-x64", "--out", str(out)], check=True)
-        _ZIP["zip"] = next(out.glob("contact_edit-*-linux_x64.zip"))
-    return _ZIP["zip"]
