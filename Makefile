@@ -5,13 +5,14 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 PYTHONS ?= 311 313
 
-.PHONY: demo test test-blender build bench clean
+.PHONY: demo test test-blender build bench assets clean
 
 $(STAMP): requirements-dev.txt requirements-ext.txt
 	@command -v $(PYTHON) >/dev/null || { echo "Python 3.11 is required (bpy 5.0.1 is built for it): install python3.11 or run 'make PYTHON=/path/to/python3.11 ...'"; exit 1; }
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -r requirements-dev.txt
+	$(PY) -m pip install --quiet --no-deps -r requirements-ext.txt
 	@touch $(STAMP)
 
 demo: $(STAMP)
@@ -28,6 +29,10 @@ build: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) bench/core.py --write docs/benchmarks.md
+	$(PY) bench/grasp.py --write docs/benchmarks.md
+
+assets: $(STAMP)
+	$(PY) assets/build.py
 
 clean:
 	rm -rf build dist out .pytest_cache

@@ -152,17 +152,10 @@ def main(argv=None):
     table = "\n".join(lines)
     print(table)
     if args.write:
-        p = pathlib.Path(args.write)
-        text = p.read_text() if p.exists() else "# Benchmarks\n"
-        start = "<!-- bench/core.py -->"
-        end = "<!-- /bench/core.py -->"
-        block = (f"{start}\n## Core (`make bench`, bench/core.py)\n\nMachine: {machine()}.\n"
-                 f"Median wall time; ratio = time / budget (<= 1 meets the budget).\n\n{table}\n{end}")
-        if start in text:
-            text = text[:text.index(start)] + block + text[text.index(end) + len(end):]
-        else:
-            text = text.rstrip() + "\n\n" + block + "\n"
-        p.write_text(text)
+        sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
+        from _report import write_block
+        write_block(args.write, "bench/core.py", f"## Core (`make bench`, bench/core.py)\n\nMachine: {machine()}.\n"
+                    f"Median wall time; ratio = time / budget (<= 1 meets the budget).\n\n{table}")
     return 0
 
 

@@ -2,9 +2,9 @@
 """Everything that imports bpy: panels, operators, preferences."""
 import bpy
 
-from . import panel
+from . import grasp_ops, panel
 
-_modules = (panel,)
+_modules = (panel, grasp_ops)
 
 
 def register():

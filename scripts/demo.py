@@ -1,10 +1,18 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""The main job on the embedded default assets (bpy module, headless).
+"""The main job: the default hand grasps the mug (bpy module, headless).
 
-Builds the default finger and ball, paints a fingertip patch, packs it as an
-AE patch, transfers it onto the ball (mirrored, two "clicks"), saves
-``out/demo.blend`` (objects + patch JSON on each object), renders a small
-Cycles CPU image ``out/demo.png`` and prints a JSON summary.
+1. load ``assets/default_scene.blend`` (built by ``assets/build.py`` when
+   missing or with ``--rebuild``);
+2. paint the default contact set on the hand (fingertip, middle-phalanx and
+   palm pads; ``assets/contacts.py``) and pack each as an AE patch;
+3. transfer each patch onto the mug at its default anchor (two "clicks":
+   start point and direction), mirrored, with the dense pairing;
+4. solve Eq. 5.1 with NLopt SLSQP from the rest pose: first the wrist only
+   (fingers locked), then every DOF (a staged solve, thesis 5.4.4);
+5. report contact distance, normal alignment, penetration and the
+   Ferrari-Canny quality; save ``out/demo.blend`` (posed rig, pairs stored on
+   the hand, a keyframe), reload it and check the stored pairs and pose;
+   render ``out/demo.png`` with Cycles; print the JSON report.
 """
 import argparse
 import json
@@ -15,24 +23,7 @@ import time
 import numpy as np
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-
-
-def load_core():
-    from extpath import load_extension      # scripts/ is on sys.path when run as a script
-    load_extension()
-    from contact_edit_ext import contact_edit
-    return contact_edit
-
-
-def fingertip_points(mesh, n=600, seed=0):
-    """Random surface points on the finger pad near the tip (the painted patch)."""
-    rng = np.random.default_rng(seed)
-    center = np.array([0.0, 0.027, -0.0075])
-    C = mesh.positions(np.arange(mesh.n_faces), np.full((mesh.n_faces, 3), 1 / 3))
-    near = np.flatnonzero((np.linalg.norm(C - center, axis=1) < 0.0075) & (mesh.face_normals[:, 2] < -0.3))
-    f = rng.choice(near, n)
-    b = rng.dirichlet([1, 1, 1], n)
-    return f, b
+SCENE = ROOT / "assets" / "default_scene.blend"
 
 
 def dots(P, N, radius):
@@ -44,128 +35,156 @@ def dots(P, N, radius):
     return V, F
 
 
-def add_mesh(bpy, name, V, F, color, collection):
-    me = bpy.data.meshes.new(name)
-    me.from_pydata(V.tolist(), [], F.tolist())
-    me.update()
-    for poly in me.polygons:
-        poly.use_smooth = True
-    ob = bpy.data.objects.new(name, me)
-    collection.objects.link(ob)
-    mat = bpy.data.materials.new(name + "_mat")
-    mat.use_nodes = True
-    bsdf = mat.node_tree.nodes.get("Principled BSDF")
-    bsdf.inputs["Base Color"].default_value = (*color, 1.0)
-    bsdf.inputs["Roughness"].default_value = 0.5
-    me.materials.append(mat)
-    return ob
-
-
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="out")
     ap.add_argument("--no-render", action="store_true")
-    ap.add_argument("--samples", type=int, default=16)
+    ap.add_argument("--rebuild", action="store_true", help="regenerate the default scene first")
+    ap.add_argument("--samples", type=int, default=24)
+    ap.add_argument("--method", default="LD_SLSQP")
     args = ap.parse_args(argv)
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    core = load_core()
     sys.path.insert(0, str(ROOT))
-    from assets.shapes import ball, finger
+    sys.path.insert(0, str(ROOT / "scripts"))
+    from extpath import load_extension
+    load_extension()
+    import bpy
+    from contact_edit_ext.contact_edit.pairing import gather
+    from contact_edit_ext.operators import bridge, storage
+    from contact_edit_ext.solvers import grasp, quality
+    from assets.contacts import default_mug_pairs
 
     report = {"errors": []}
     t = {}
+    scene_file = SCENE
+    if args.rebuild or not SCENE.exists():
+        from assets import build
+        scene_file = out / "default_scene.blend"
+        build.main(["--out", str(scene_file)])
     t0 = time.perf_counter()
-    hand = core.SurfaceMesh(*finger())
-    obj = core.SurfaceMesh(*ball())
-    t["meshes_s"] = time.perf_counter() - t0
-    f, b = fingertip_points(hand)
-    t0 = time.perf_counter()
-    patch = core.AEPatch.from_points(hand, f, b, name="Index tip")
-    t["pack_s"] = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    rf, rb = patch.reconstruct()
-    t["reconstruct_s"] = time.perf_counter() - t0
-    h = hand.mean_edge_length
-    err = np.linalg.norm(hand.positions(rf, rb) - hand.positions(f, b), axis=1) / h
+    bpy.ops.wm.open_mainfile(filepath=str(scene_file))
+    arm, hand_obj, mug_obj = (bpy.data.objects[n] for n in ("CE_HandRig", "CE_Hand", "CE_Mug"))
+    rig = bridge.rig_from_blender(arm, hand_obj)
+    hand = bridge.surface_mesh(hand_obj)
+    mug = bridge.surface_mesh(mug_obj)
+    t["load_s"] = time.perf_counter() - t0
 
-    # transfer: first click at the top of the ball, second click along +Y
-    top = obj.closest_points([[0.0, 0.0, 0.035]])
-    ahead = obj.closest_points([[0.0, 0.01, 0.0335]])
+    # 2-3: paint, pack, transfer
     t0 = time.perf_counter()
-    moved = patch.transfer(obj, (top[0][0], top[1][0]), (ahead[0][0], ahead[1][0]), mirror=True)
-    of, ob_ = moved.reconstruct()
-    t["transfer_s"] = time.perf_counter() - t0
-    if moved.hit_boundary.any():
-        report["errors"].append(f"{int(moved.hit_boundary.sum())} transferred points hit a boundary")
+    pairs = default_mug_pairs(hand, mug, mug_obj.location, errors=report["errors"])
+    t["patches_transfer_s"] = time.perf_counter() - t0
+    hf, hb, q, m, w = gather(pairs, mug)
 
-    # place the finger so its patch rests on the transferred patch
-    Ph = hand.positions(f, b)
-    Po = obj.positions(of, ob_)
-    shift = Po.mean(axis=0) - Ph.mean(axis=0)
-    pair_gap = np.linalg.norm(Ph[moved.pairing[0]] + shift - Po[moved.pairing[1]], axis=1)
+    # 4: staged solve from the rest pose
+    theta0 = rig.rest_theta.copy()
+    root = rig.dof_index(["wrist"])
+    fingers = np.setdiff1d(np.arange(rig.n_dofs), root)
+    common = dict(weights={"distance": w, "prior": grasp.default_prior_weights(rig)},
+                  method=args.method)
+    stage1 = grasp.solve(rig, hf, hb, q, m, theta0=theta0, locked=fingers, **common)
+    stage2 = grasp.solve(rig, hf, hb, q, m, theta0=stage1.theta, **common)
+    theta = stage2.theta
+    bridge.set_pose(arm, rig, theta)
+    bpy.context.view_layer.update()
+    Vb, Fb = bridge.world_arrays(hand_obj, evaluated=True)
+    Vr, _ = rig.pose(theta)
+    fk_err = float(np.abs(Vb - Vr).max())
+    pen = quality.penetration(Vr, rig.faces, mug)
+    fc = quality.grasp_quality(q, m)
+    arm.keyframe_insert("location")        # object keyframe keeps the file's animation valid
+    for pb in arm.pose.bones:
+        pb.keyframe_insert("rotation_euler", frame=1)
+        if not all(pb.lock_location):
+            pb.keyframe_insert("location", frame=1)
+    storage.write_pairs(hand_obj, mug_obj, pairs)
+    arm["contact_edit_last_solution"] = list(map(float, theta))
 
-    import bpy
-    bpy.ops.wm.read_factory_settings(use_empty=True)
-    scene = bpy.context.scene
-    col = scene.collection
-    fo = add_mesh(bpy, "CE_Finger", hand.V + shift, hand.F, (0.85, 0.62, 0.5), col)
-    bo = add_mesh(bpy, "CE_Ball", obj.V, obj.F, (0.3, 0.45, 0.7), col)
-    fo["contact_edit_patches"] = json.dumps([patch.to_dict()])
-    bo["contact_edit_patches"] = json.dumps([moved.to_dict()])
-    add_mesh(bpy, "CE_Patch_Finger", *dots(Ph + shift, hand.normals(f, b), 0.0006),
-             (1.0, 0.15, 0.1), col)
-    add_mesh(bpy, "CE_Patch_Ball", *dots(Po, obj.normals(of, ob_), 0.0006), (0.1, 1.0, 0.3), col)
-    cam_data = bpy.data.cameras.new("Camera")
-    cam = bpy.data.objects.new("Camera", cam_data)
-    col.objects.link(cam)
-    cam.location = (0.075, -0.06, 0.07)
-    target = np.array([0.0, 0.0, 0.03])
-    d = target - np.array(cam.location)
-    import mathutils
-    cam.rotation_euler = mathutils.Vector(d.tolist()).to_track_quat("-Z", "Y").to_euler()
-    cam_data.lens = 50
-    cam_data.clip_start = 0.001          # the scene is a few centimetres across
-    scene.camera = cam
-    light = bpy.data.objects.new("Sun", bpy.data.lights.new("Sun", "SUN"))
-    light.data.energy = 4.0
-    light.rotation_euler = (0.6, 0.3, 0.8)
-    col.objects.link(light)
-    world = bpy.data.worlds.new("World")
-    world.use_nodes = True
-    world.node_tree.nodes["Background"].inputs["Color"].default_value = (0.8, 0.8, 0.82, 1)
-    world.node_tree.nodes["Background"].inputs["Strength"].default_value = 0.6
-    scene.world = world
+    # pair points for the picture
+    col = bpy.context.scene.collection
+    Ph, Nh = rig.points(theta, hf, hb)
+    for nm, (P, N, color) in {"CE_PairsHand": (Ph, Nh, (1.0, 0.2, 0.1)),
+                              "CE_PairsMug": (q, m, (0.1, 0.9, 0.3))}.items():
+        V, F = dots(P, N, 0.0007)
+        me = bridge.mesh_from_arrays(bpy, nm, V, F, smooth=False)
+        mat = bpy.data.materials.new(nm)
+        mat.use_nodes = True
+        mat.node_tree.nodes["Principled BSDF"].inputs["Base Color"].default_value = (*color, 1)
+        me.materials.append(mat)
+        col.objects.link(bpy.data.objects.new(nm, me))
+    for ob in bpy.data.objects:
+        if ob.type == "MESH" and ob.name.startswith("CE_") and ob.name not in (
+                "CE_Hand", "CE_Mug", "CE_PairsHand", "CE_PairsMug"):
+            ob.hide_render = True
+    _camera(bpy, np.array(mug_obj.location) + np.array([0.0, 0.0, 0.05]))
     blend = (out / "demo.blend").resolve()
     bpy.ops.wm.save_as_mainfile(filepath=str(blend))
     if not args.no_render:
-        scene.render.engine = "CYCLES"
-        scene.cycles.device = "CPU"
-        scene.cycles.samples = args.samples
-        scene.render.resolution_x, scene.render.resolution_y = 480, 360
-        scene.render.filepath = str((out / "demo.png").resolve())
+        sc = bpy.context.scene
+        sc.render.engine = "CYCLES"
+        sc.cycles.device = "CPU"
+        sc.cycles.samples = args.samples
+        sc.render.resolution_x, sc.render.resolution_y = 640, 480
+        sc.render.filepath = str((out / "demo.png").resolve())
         t0 = time.perf_counter()
         bpy.ops.render.render(write_still=True)
         t["render_s"] = time.perf_counter() - t0
-    # reload the .blend and check the stored patch survives
-    bpy.ops.wm.open_mainfile(filepath=str(blend))
-    stored = json.loads(bpy.data.objects["CE_Ball"]["contact_edit_patches"])[0]
-    again = core.AEPatch.from_dict(stored, obj)
-    rf2, rb2 = again.reconstruct()
-    reload_err = float(np.linalg.norm(obj.positions(rf2, rb2) - Po, axis=1).max())
 
+    # 5: reload and check what was stored
+    bpy.ops.wm.open_mainfile(filepath=str(blend))
+    arm2, hand2 = bpy.data.objects["CE_HandRig"], bpy.data.objects["CE_Hand"]
+    _, pairs2 = storage.read_pairs(hand2)
+    hf2, hb2, q2, _, _ = gather(pairs2, bridge.surface_mesh(bpy.data.objects["CE_Mug"]))
+    reload_err = float(np.abs(q2 - q).max()) if len(q2) == len(q) else float("inf")
+    pose_err = float(np.abs(bridge.get_pose(arm2, rig) - theta).max())
+
+    d = stage2.contact_distance
+    size = rig.bounding_size()
     report.update({
-        "hand_faces": hand.n_faces, "object_faces": obj.n_faces,
-        "patch_points": patch.count, "axis_points": patch.axis.count,
-        "paired_points": int(len(moved.pairing[0])),
-        "roundtrip_error_h": {"median": float(np.median(err)), "max": float(err.max())},
-        "pair_gap_m": {"mean": float(pair_gap.mean()), "max": float(pair_gap.max())},
-        "reload_max_error_m": reload_err,
+        "hand": {"faces": hand.n_faces, "dofs": rig.n_dofs, "size_m": size},
+        "mug_faces": mug.n_faces, "patches": len(pairs), "pairs": int(len(hf)),
+        "solve": {"stage1_wrist": _brief(stage1), "stage2_all": _brief(stage2)},
+        "contact_distance_m": d, "contact_distance_over_hand_size": d["mean"] / size,
+        "normal_alignment": stage2.normal_alignment,
+        "penetration": pen, "ferrari_canny": fc,
+        "fk_parity_m": fk_err, "reload": {"pairs_max_error_m": reload_err, "pose_max_error": pose_err},
         "timings_s": {k: round(v, 4) for k, v in t.items()},
         "outputs": [str(blend)] + ([] if args.no_render else [str((out / "demo.png").resolve())]),
     })
+    if fk_err > 1e-5:
+        report["errors"].append(f"FK parity {fk_err:.2e} > 1e-5")
+    if reload_err > 1e-9 or pose_err > 1e-5:
+        report["errors"].append("stored pairs or pose changed on reload")
     print(json.dumps(report, indent=2))
     return 0 if not report["errors"] else 1
+
+
+def _brief(r):
+    return {"status": r.status, "evaluations": r.evaluations, "time_s": round(r.time, 4),
+            "objective": {k: float(f"{v:.6g}") for k, v in r.objective.items()}}
+
+
+def _camera(bpy, target):
+    import mathutils
+    sc = bpy.context.scene
+    cam = bpy.data.objects.new("Camera", bpy.data.cameras.new("Camera"))
+    sc.collection.objects.link(cam)
+    cam.location = tuple(target + np.array([0.25, 0.05, 0.15]))
+    d = mathutils.Vector(target.tolist()) - cam.location
+    cam.rotation_euler = d.to_track_quat("-Z", "Y").to_euler()
+    cam.data.lens = 50
+    cam.data.clip_start = 0.005
+    sc.camera = cam
+    sun = bpy.data.objects.new("Sun", bpy.data.lights.new("Sun", "SUN"))
+    sun.data.energy = 3.5
+    sun.rotation_euler = (0.7, 0.2, -0.6)
+    sc.collection.objects.link(sun)
+    world = bpy.data.worlds.new("World")
+    world.use_nodes = True
+    bg = world.node_tree.nodes["Background"]
+    bg.inputs["Color"].default_value = (0.85, 0.85, 0.87, 1)
+    bg.inputs["Strength"].default_value = 0.7
+    sc.world = world
 
 
 if __name__ == "__main__":

@@ -60,3 +60,32 @@ def test_installed_extension_transfers_in_real_blender(version, chroot_zip, tmp_
     assert out["transferred"] == 300
     assert out["on_target_radius_err"] < 0.01        # faceted radius-2 icosphere
     assert out["roundtrip_max_err_h"] < 0.05
+
+
+@pytest.mark.parametrize("version", sorted(CHROOTS))
+def test_grasp_solves_in_real_blender(version, chroot_zip, tmp_path):
+    """The default scene built by assets/build.py inside Blender, the default
+    contacts paired with the mug, and contact_edit.solve_grasp run as a batch
+    job; FK parity against Blender's own armature deform."""
+    if version not in present:
+        pytest.skip(f"no Blender {version} chroot at {CHROOTS[version][0]}")
+    root = CHROOTS[version][0]
+    env = dict(os.environ, BLENDER_USER_EXTENSIONS=str(tmp_path / "ext"),
+               BLENDER_USER_CONFIG=str(tmp_path / "config"))
+    r = _run(root, ["blender", "--command", "extension", "install-file", "--enable", "-r", "user_default",
+                    str(chroot_zip)], env)
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    r = _run(root, ["blender", "--background", "--factory-startup", "--python",
+                    str(ROOT / "tests" / "blender" / "grasp_in_blender.py")], env)
+    lines = [l for l in r.stdout.splitlines() if l.startswith("RESULT ")]
+    assert lines, r.stdout[-3000:] + r.stderr[-3000:]
+    out = json.loads(lines[-1][7:])
+    assert out["blender"].startswith(version)
+    assert "/ext/.local/" in out["nlopt"]                      # the bundled wheel
+    assert out["scene"]["CE_Hand"]["genus"] == 0 and out["scene"]["CE_Mug"]["genus"] == 1
+    assert out["ops"] == [["FINISHED"], ["FINISHED"]]
+    rep = out["report"]
+    assert rep["status"] == "converged" and rep["prior"] == "last solution"
+    assert rep["contact_distance"]["mean"] < 0.003
+    assert rep["penetration"]["max_depth"] < 0.005
+    assert out["fk_parity"] < 1e-5

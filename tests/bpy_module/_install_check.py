@@ -30,8 +30,8 @@ out["cycles"] = cycles
 
 import importlib  # noqa: E402
 core = importlib.import_module(mod + ".contact_edit")
-import potpourri3d, igl, scipy, trimesh  # noqa: E402,F401
-out["wheel_paths"] = {m.__name__: m.__file__ for m in (potpourri3d, igl, scipy, trimesh)}
+import potpourri3d, igl, scipy, trimesh, nlopt  # noqa: E402,F401
+out["wheel_paths"] = {m.__name__: m.__file__ for m in (potpourri3d, igl, scipy, trimesh, nlopt)}
 out["ext_site"] = bpy.utils.user_resource("EXTENSIONS", path=".local")
 
 # a real transfer through the installed extension: plane patch -> cylinder

@@ -11,7 +11,7 @@ import sys
 import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
-BUNDLED = ("scipy", "potpourri3d", "igl", "libigl", "trimesh")
+BUNDLED = ("scipy", "potpourri3d", "igl", "libigl", "trimesh", "nlopt")
 
 
 @pytest.fixture(scope="session")

@@ -1,0 +1,292 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The bridge between Blender data and numpy (the only place that reads or
+writes meshes and rigs for the core and the solvers).
+
+Frames: mesh arrays are in the object's local space unless a function says
+world; rigs (``solvers.rig.Rig``) work in world space, scene units.
+"""
+import numpy as np
+
+from ..contact_edit.errors import ContactEditError
+from ..solvers.rig import AXES, Dof, Rig
+
+EULER = {"XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX"}
+
+
+# ---------------------------------------------------------------- meshes
+def mesh_from_arrays(bpy, name, V, F, smooth=True):
+    """New mesh datablock from (V, 3) float and (F, 3) int arrays (bulk
+    foreach_set, no Python loops)."""
+    V = np.ascontiguousarray(V, np.float32)
+    F = np.ascontiguousarray(F, np.int32)
+    me = bpy.data.meshes.new(name)
+    me.vertices.add(len(V))
+    me.vertices.foreach_set("co", V.ravel())
+    me.loops.add(3 * len(F))
+    me.loops.foreach_set("vertex_index", F.ravel())
+    me.polygons.add(len(F))
+    me.polygons.foreach_set("loop_start", np.arange(0, 3 * len(F), 3, dtype=np.int32))
+    me.update()
+    me.validate()
+    if smooth:
+        me.polygons.foreach_set("use_smooth", np.ones(len(F), bool))
+    return me
+
+
+def mesh_arrays(me):
+    """(V, F) float64 / int64 of a triangle mesh datablock (local space).
+    Polygons that are not triangles are split by Blender's loop triangles."""
+    n = len(me.vertices)
+    V = np.empty(3 * n, np.float32)
+    me.vertices.foreach_get("co", V)
+    sizes = np.empty(len(me.polygons), np.int32)
+    me.polygons.foreach_get("loop_total", sizes)
+    if len(sizes) and (sizes == 3).all():
+        F = np.empty(3 * len(sizes), np.int32)
+        me.polygons.foreach_get("vertices", F)
+    else:
+        me.calc_loop_triangles()
+        F = np.empty(3 * len(me.loop_triangles), np.int32)
+        me.loop_triangles.foreach_get("vertices", F)
+    return V.reshape(-1, 3).astype(float), F.reshape(-1, 3).astype(np.int64)
+
+
+def world_arrays(obj, evaluated=False, depsgraph=None):
+    """(V, F) of a mesh object in world space; ``evaluated`` uses the
+    evaluated (posed, deformed) mesh."""
+    import bpy
+    if obj is None or obj.type != "MESH":
+        raise ContactEditError(f"{getattr(obj, 'name', 'Nothing')} is not a mesh object")
+    if evaluated:
+        dg = depsgraph or bpy.context.evaluated_depsgraph_get()
+        ev = obj.evaluated_get(dg)
+        me = ev.to_mesh()
+        try:
+            V, F = mesh_arrays(me)
+        finally:
+            ev.to_mesh_clear()
+        M = np.array(ev.matrix_world)
+    else:
+        V, F = mesh_arrays(obj.data)
+        M = np.array(obj.matrix_world)
+    return V @ M[:3, :3].T + M[:3, 3], F
+
+
+def surface_mesh(obj, rest=True):
+    """The core's SurfaceMesh of a mesh object in world space: its own data
+    (``rest``, undeformed; what patches on a skinned hand live on) or the
+    evaluated mesh."""
+    from ..contact_edit.mesh import SurfaceMesh
+    V, F = world_arrays(obj, evaluated=not rest)
+    try:
+        return SurfaceMesh(V, F)
+    except ContactEditError as e:
+        raise ContactEditError(f"{obj.name}: {e}") from None
+
+
+# ---------------------------------------------------------------- rigs
+def _check_supported(arm_obj, mesh_obj):
+    if arm_obj is None or arm_obj.type != "ARMATURE":
+        raise ContactEditError("Choose an armature object as the rig")
+    if mesh_obj is None or mesh_obj.type != "MESH":
+        raise ContactEditError("Choose the skinned mesh of the rig")
+    mods = [m for m in mesh_obj.modifiers if m.show_viewport]
+    arms = [m for m in mods if m.type == "ARMATURE"]
+    if not arms or arms[0].object is not arm_obj:
+        raise ContactEditError(f"{mesh_obj.name} has no Armature modifier using {arm_obj.name}")
+    a = arms[0]
+    if a.use_deform_preserve_volume:
+        raise ContactEditError(f"{mesh_obj.name}: dual quaternion skinning (Preserve Volume) is not "
+                               "supported; turn it off on the Armature modifier")
+    if not a.use_vertex_groups or a.use_bone_envelopes:
+        raise ContactEditError(f"{mesh_obj.name}: only vertex-group skinning is supported "
+                               "(turn off Bone Envelopes, turn on Vertex Groups)")
+    others = [m.name for m in mods if m.type != "ARMATURE"]
+    if others:
+        raise ContactEditError(f"{mesh_obj.name}: modifier(s) {', '.join(others)} change the skin; "
+                               "apply or disable them before solving")
+    if len(arms) > 1:
+        raise ContactEditError(f"{mesh_obj.name} has more than one Armature modifier")
+    if mesh_obj.data.shape_keys is not None and len(mesh_obj.data.shape_keys.key_blocks) > 1:
+        raise ContactEditError(f"{mesh_obj.name}: shape keys drive the skin; the solver supports "
+                               "bone skinning only (apply or remove the shape keys)")
+    for pb in arm_obj.pose.bones:
+        bad = [c.type for c in pb.constraints if c.type != "LIMIT_ROTATION" and c.enabled]
+        if bad:
+            raise ContactEditError(f"Bone {pb.name}: constraint {bad[0]} is not supported "
+                                   "(only Limit Rotation); mute it to solve")
+        if pb.bone.inherit_scale != "FULL" or not pb.bone.use_inherit_rotation:
+            raise ContactEditError(f"Bone {pb.name}: only full scale and rotation inheritance is supported")
+        if pb.bone.use_relative_parent or getattr(pb.bone, "use_local_location", True) is False:
+            raise ContactEditError(f"Bone {pb.name}: relative parenting / non-local location is not supported")
+    if mesh_obj.parent is not None and mesh_obj.parent_type not in {"OBJECT", "ARMATURE"}:
+        raise ContactEditError(f"{mesh_obj.name}: parent it to the armature object, not to a bone")
+
+
+def _limits(pb):
+    """Per-axis (lo, hi) from an enabled LOCAL Limit Rotation constraint or the
+    add-on's stored per-bone bounds (``pb['contact_edit_limits']`` = 6 floats)."""
+    lim = {}
+    stored = pb.get("contact_edit_limits")
+    if stored is not None and len(stored) == 6:
+        for i, ax in enumerate(AXES):
+            lim[i] = (float(stored[2 * i]), float(stored[2 * i + 1]))
+    for c in pb.constraints:
+        if c.type == "LIMIT_ROTATION" and c.enabled and c.owner_space == "LOCAL":
+            for i, ax in enumerate("xyz"):
+                if getattr(c, f"use_limit_{ax}"):
+                    lim[i] = (getattr(c, f"min_{ax}"), getattr(c, f"max_{ax}"))
+    return lim
+
+
+def _euler_channels(pb):
+    """(order, rotation values) of a pose bone; quaternion and axis-angle
+    bones are expressed as XYZ Euler angles (three rotation DOFs)."""
+    if pb.rotation_mode in EULER:
+        return pb.rotation_mode, np.array(pb.rotation_euler)
+    if pb.rotation_mode == "QUATERNION":
+        e = pb.rotation_quaternion.normalized().to_euler("XYZ")
+    else:
+        import mathutils
+        aa = pb.rotation_axis_angle
+        e = mathutils.Quaternion(mathutils.Vector(aa[1:]), aa[0]).to_euler("XYZ")
+    return "XYZ", np.array(e)
+
+
+def rig_from_blender(arm_obj, mesh_obj, root=None, root_location=True):
+    """Numpy rig of an armature + skinned mesh (world space, rest skin).
+
+    DOFs: every unlocked rotation axis of every pose bone (quaternion and
+    axis-angle bones give three), plus the unlocked location of the root
+    bone (``root``: a bone name; default the first parentless bone) when
+    ``root_location``.  Bounds: Limit Rotation constraints (LOCAL space) or
+    stored per-bone bounds; unbounded rotations get (-pi, pi) around their
+    current value, locations +-2 rig sizes (skin bounding-box diagonal)
+    around the current value.  ``rest_theta`` is Blender's rest pose (zero
+    channels, clipped into the bounds); the current pose is
+    :func:`get_pose`.  Bounds always contain the current pose.
+    """
+    _check_supported(arm_obj, mesh_obj)
+    import bpy
+    bpy.context.view_layer.update()          # fresh matrix_world after parenting/moves
+    bones = list(arm_obj.data.bones)
+    names = [b.name for b in bones]
+    index = {n: i for i, n in enumerate(names)}
+    parent = [index[b.parent.name] if b.parent else -1 for b in bones]
+    order = sorted(range(len(bones)), key=lambda i: _depth(bones[i]))
+    # re-order so parents come first (Blender's list usually is already)
+    perm = order
+    inv = {old: new for new, old in enumerate(perm)}
+    names = [names[i] for i in perm]
+    parent = [inv[parent[i]] if parent[i] >= 0 else -1 for i in perm]
+    rest = np.array([np.array(bones[i].matrix_local) for i in perm])
+    pbs = [arm_obj.pose.bones[n] for n in names]
+    if root is None:
+        roots = [i for i, p in enumerate(parent) if p < 0]
+        root_i = roots[0]
+    else:
+        if root not in index:
+            raise ContactEditError(f"The armature has no bone named {root!r}")
+        root_i = inv[index[root]]
+    eul_order, loc0, rot0, scale0, dofs, lo, hi, th = [], [], [], [], [], [], [], []
+    size = _rest_size(mesh_obj)
+    for b, pb in enumerate(pbs):
+        o, rv = _euler_channels(pb)
+        eul_order.append(o)
+        loc0.append(np.array(pb.location))
+        rot0.append(rv)
+        scale0.append(np.array(pb.scale))
+        if b == root_i and root_location:
+            for a in range(3):
+                if not pb.lock_location[a]:
+                    dofs.append(Dof(b, "loc", a, f"{pb.name}.loc.{AXES[a]}"))
+                    lo.append(min(loc0[-1][a], 0.0) - 2.0 * size)
+                    hi.append(max(loc0[-1][a], 0.0) + 2.0 * size)
+                    th.append(0.0)
+        lim = _limits(pb)
+        four = pb.rotation_mode in {"QUATERNION", "AXIS_ANGLE"}
+        for a in range(3):
+            locked = (all(pb.lock_rotation) and (not four or pb.lock_rotation_w)) if four \
+                else pb.lock_rotation[a]
+            if locked:
+                continue
+            dofs.append(Dof(b, "rot", a, f"{pb.name}.rot.{AXES[a]}"))
+            l, h = lim.get(a, (min(rv[a], 0.0) - np.pi, max(rv[a], 0.0) + np.pi))
+            lo.append(min(l, rv[a]))
+            hi.append(max(h, rv[a]))
+            th.append(float(np.clip(0.0, lo[-1], hi[-1])))
+    # skin
+    me = mesh_obj.data
+    V, F = mesh_arrays(me)
+    Mw = np.array(mesh_obj.matrix_world)
+    X = V @ Mw[:3, :3].T + Mw[:3, 3]
+    from ..contact_edit.mesh import SurfaceMesh
+    try:
+        Nrm = SurfaceMesh(X, F).vertex_normals
+    except ContactEditError as e:
+        raise ContactEditError(f"{mesh_obj.name}: {e}") from None
+    W = _weights(mesh_obj, names, len(V))
+    # the Armature modifier evaluates at the rest pose + current pose; our X is
+    # the undeformed mesh, which is exactly what it deforms
+    return Rig(names, parent, rest, eul_order, loc0, rot0, scale0, dofs, lo, hi, th,
+               np.array(arm_obj.matrix_world), X, Nrm, W, faces=F)
+
+
+def _depth(bone):
+    d = 0
+    while bone.parent:
+        bone, d = bone.parent, d + 1
+    return d
+
+
+def _rest_size(mesh_obj):
+    bb = np.array([list(c) for c in mesh_obj.bound_box])
+    s = np.array(mesh_obj.matrix_world.to_scale())
+    return float(np.linalg.norm((bb.max(axis=0) - bb.min(axis=0)) * s))
+
+
+def _weights(mesh_obj, names, n):
+    """Dense (V, B) vertex-group weights of deforming bones (one Python pass
+    over the vertices' group memberships; cached by the callers)."""
+    deform = {b.name for b in mesh_obj.find_armature().data.bones if b.use_deform} \
+        if mesh_obj.find_armature() else set(names)
+    col = {g.index: names.index(g.name) for g in mesh_obj.vertex_groups
+           if g.name in names and g.name in deform}
+    W = np.zeros((n, len(names)))
+    for v in mesh_obj.data.vertices:
+        for g in v.groups:
+            j = col.get(g.group)
+            if j is not None:
+                W[v.index, j] = g.weight
+    return W
+
+
+def set_pose(arm_obj, rig, theta):
+    """Write theta to the pose bones (locations, Euler angles; quaternion and
+    axis-angle bones converted from their XYZ Euler DOFs)."""
+    import mathutils
+    loc, rot, _ = rig.channels(rig.check_theta(theta))
+    for b, name in enumerate(rig.names):
+        pb = arm_obj.pose.bones[name]
+        pb.location = loc[b]
+        if pb.rotation_mode in EULER:
+            pb.rotation_euler = rot[b]
+        else:
+            q = mathutils.Euler(rot[b], "XYZ").to_quaternion()
+            if pb.rotation_mode == "QUATERNION":
+                pb.rotation_quaternion = q
+            else:
+                ax, ang = q.to_axis_angle()
+                pb.rotation_axis_angle = (ang, *ax)
+
+
+def get_pose(arm_obj, rig):
+    """Current theta of the pose bones (the inverse of :func:`set_pose`)."""
+    out = np.empty(rig.n_dofs)
+    for k, d in enumerate(rig.dofs):
+        pb = arm_obj.pose.bones[rig.names[d.bone]]
+        if d.kind == "loc":
+            out[k] = pb.location[d.axis]
+        else:
+            out[k] = _euler_channels(pb)[1][d.axis]
+    return out

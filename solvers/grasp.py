@@ -1,0 +1,348 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The grasp solver: thesis Eq. 5.1 over all paired contact points.
+
+    f(theta) = sum_i w_d,i lambda_d |p_o,i - p_h,i(theta)|^2 / u^2
+             + sum_i w_n,i lambda_n (1 + n_h,i(theta) . n_o,i)^2
+             + sum_j lambda_p ((theta_j - theta_P,j) / s_j)^2,
+    theta_L <= theta <= theta_U.
+
+Units: positions in scene units, divided by the length unit ``u``
+(``length_unit``, default 0.01 = centimetres in a metre scene, the units
+the thesis' Table 5.1 weights were tuned in); normals dimensionless;
+rotation DOFs in radians (s_j = 1), location DOFs in units of u (s_j = u).
+Default weights (Table 5.1, area contacts): lambda_d = 1, lambda_n = 1,
+lambda_p = 10.
+
+NLopt specifics (DESIGN.md 5): the objective is scaled by 1/f(theta0), the
+gradient is written in place, exceptions in the objective are stored and
+re-raised, the best point is tracked by us, and BOBYQA's steps are clipped
+into the bounds.
+"""
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..contact_edit.errors import ContactEditError
+
+DEFAULT_WEIGHTS = {"distance": 1.0, "normal": 1.0, "prior": 10.0}
+METHODS = ("LD_SLSQP", "LD_LBFGS", "LD_MMA", "LN_BOBYQA", "LM")
+
+
+def default_prior_weights(rig, weight=DEFAULT_WEIGHTS["prior"]):
+    """Per-DOF prior weights: ``weight`` on rotations, 0 on location DOFs
+    (where the hand goes is the contacts' business, not the prior's)."""
+    return np.array([0.0 if d.kind == "loc" else float(weight) for d in rig.dofs])
+
+
+def choose_prior(rest, current, last_solution):
+    """theta_P per thesis 5.3.4: the rest pose on the first solve (no stored
+    last solution); afterwards the current pose, which is the last solution
+    unless the artist edited it by hand, in which case the edit wins.
+    Returns (theta_P, which) with which in {'rest', 'last solution',
+    'edited pose'}."""
+    rest = np.asarray(rest, float)
+    if last_solution is None or len(last_solution) != len(rest):
+        return rest.copy(), "rest"
+    current = np.asarray(current, float)
+    if np.allclose(current, last_solution, atol=1e-6, rtol=0):
+        return np.asarray(last_solution, float).copy(), "last solution"
+    return current.copy(), "edited pose"
+
+
+@dataclass
+class GraspResult:
+    theta: np.ndarray
+    objective: dict                 # per term + "total" (unscaled, see module doc)
+    iterations: int                 # objective evaluations (NLopt) / iterations (LM)
+    evaluations: int
+    time: float                     # seconds
+    status: str
+    method: str
+    contact_distance: dict = field(default_factory=dict)   # scene units: mean, max
+    normal_alignment: float = 0.0   # mean of -n_h . n_o (1 = perfectly anti-aligned)
+    history: list = field(default_factory=list)            # (evaluation, total objective)
+
+    def summary(self):
+        """A JSON-friendly dict of the result (theta as a list)."""
+        return {"method": self.method, "status": self.status, "iterations": self.iterations,
+                "evaluations": self.evaluations, "time_s": self.time,
+                "objective": self.objective, "contact_distance": self.contact_distance,
+                "normal_alignment": self.normal_alignment, "theta": self.theta.tolist()}
+
+
+class GraspObjective:
+    """Eq. 5.1 on the free DOFs of a rig; ``x`` = theta[free]."""
+
+    def __init__(self, rig, hand_faces, hand_bary, target_xyz, target_normals, theta0=None,
+                 prior=None, weights=None, locked=None, length_unit=0.01):
+        self.rig = rig
+        hf = np.asarray(hand_faces, np.int64).reshape(-1)
+        hb = np.asarray(hand_bary, float).reshape(-1, 3)
+        q = np.asarray(target_xyz, float).reshape(-1, 3)
+        m = np.asarray(target_normals, float).reshape(-1, 3)
+        n = len(hf)
+        if n == 0:
+            raise ContactEditError("No contact pairs: transfer a hand patch onto the object first")
+        if not (len(hb) == len(q) == len(m) == n):
+            raise ContactEditError(f"Contact pairs do not match: {n} hand points, {len(q)} object "
+                                   f"points, {len(m)} object normals")
+        for name, a in (("hand barycentric coordinates", hb), ("object points", q),
+                        ("object normals", m)):
+            if not np.isfinite(a).all():
+                raise ContactEditError(f"The {name} contain NaN or infinite values")
+        nm = np.linalg.norm(m, axis=1)
+        if (nm < 1e-12).any():
+            raise ContactEditError("An object normal has zero length")
+        self.q, self.m = q, m / nm[:, None]
+        self.bind = rig.binding(hf, hb)
+        if not (length_unit > 0 and np.isfinite(length_unit)):
+            raise ContactEditError("The length unit must be a positive number")
+        self.u = float(length_unit)
+        w = dict(DEFAULT_WEIGHTS)
+        if weights:
+            unknown = set(weights) - set(w)
+            if unknown:
+                raise ContactEditError(f"Unknown weight {sorted(unknown)[0]!r}: use distance, normal, prior")
+            w.update(weights)
+        self.wd = self._weight(w["distance"], n, "distance")
+        self.wn = self._weight(w["normal"], n, "normal")
+        self.wp = self._weight(w["prior"], rig.n_dofs, "prior")
+        self.theta0 = rig.rest_theta.copy() if theta0 is None else rig.check_theta(theta0).copy()
+        self.prior = rig.rest_theta.copy() if prior is None else rig.check_theta(prior).copy()
+        self.scale = np.array([self.u if d.kind == "loc" else 1.0 for d in rig.dofs])
+        lock = np.zeros(rig.n_dofs, bool)
+        if locked is not None:
+            locked = np.asarray(locked)
+            if locked.dtype == bool:
+                if locked.shape != lock.shape:
+                    raise ContactEditError("The locked mask needs one entry per DOF")
+                lock = locked.copy()
+            else:
+                lock[locked.astype(np.int64)] = True
+        self.free = np.flatnonzero(~lock)
+        if len(self.free) == 0:
+            raise ContactEditError("Every DOF is locked: unlock some bones to solve")
+        self.lower = rig.lower[self.free]
+        self.upper = rig.upper[self.free]
+        self.n_eval = 0
+
+    @staticmethod
+    def _weight(v, n, name):
+        a = np.broadcast_to(np.asarray(v, float), (n,)).copy() if np.ndim(v) == 0 or np.size(v) == n \
+            else None
+        if a is None:
+            raise ContactEditError(f"The {name} weights need one value or one per item ({n})")
+        if not np.isfinite(a).all() or (a < 0).any():
+            raise ContactEditError(f"The {name} weights must be finite and non-negative")
+        return a
+
+    def full(self, x):
+        th = self.theta0.copy()
+        th[self.free] = np.clip(x, self.lower, self.upper)
+        return th
+
+    def terms(self, theta):
+        P, U = self.rig.skin(theta, self.bind)
+        d2 = ((P - self.q) ** 2).sum(axis=1) / self.u ** 2
+        a = 1.0 + (U * self.m).sum(axis=1)
+        pr = ((theta - self.prior) / self.scale) ** 2
+        t = {"distance": float(self.wd @ d2), "normal": float(self.wn @ a ** 2),
+             "prior": float(self.wp @ pr)}
+        t["total"] = t["distance"] + t["normal"] + t["prior"]
+        return t
+
+    def value_grad(self, x, need_grad=True):
+        th = self.full(x)
+        self.n_eval += 1
+        if not need_grad:
+            return self.terms(th)["total"], None
+        u2 = self.u ** 2
+
+        def loss(P, U):
+            e = P - self.q
+            a = 1.0 + (U * self.m).sum(axis=1)
+            f = float(self.wd @ (e * e).sum(axis=1)) / u2 + float(self.wn @ (a * a))
+            return f, (2.0 / u2) * self.wd[:, None] * e, 2.0 * (self.wn * a)[:, None] * self.m
+
+        f, g = self.rig.skin_vjp(th, self.bind, loss)
+        dp = (th - self.prior) / self.scale
+        f += float(self.wp @ dp ** 2)
+        g = g + 2.0 * self.wp * dp / self.scale
+        return f, g[self.free]
+
+    def residuals(self, x):
+        self.n_eval += 1
+        th = self.full(x)
+        P, U = self.rig.skin(th, self.bind)
+        return self._res(th, P, U)
+
+    def _res(self, th, P, U):
+        rd = (np.sqrt(self.wd)[:, None] * (P - self.q) / self.u).ravel()
+        rn = np.sqrt(self.wn) * (1.0 + (U * self.m).sum(axis=1))
+        rp = np.sqrt(self.wp) * (th - self.prior) / self.scale
+        return np.concatenate([rd, rn, rp])
+
+    def residual_jacobian(self, x):
+        th = self.full(x)
+        P, U, JP, JU = self.rig.jacobians(th, self.bind)
+        n, D = len(P), self.rig.n_dofs
+        Jd = (np.sqrt(self.wd)[:, None, None] / self.u * JP.transpose(0, 2, 1)).reshape(3 * n, D)
+        Jn = np.sqrt(self.wn)[:, None] * (JU * self.m[:, None, :]).sum(axis=2)
+        Jp = np.diag(np.sqrt(self.wp) / self.scale)
+        J = np.vstack([Jd, Jn, Jp])[:, self.free]
+        return self._res(th, P, U), J
+
+
+def solve(rig, hand_faces, hand_bary, target_xyz, target_normals, theta0=None, prior=None,
+          weights=None, locked=None, method="LD_SLSQP", max_iter=500, callback=None,
+          length_unit=0.01, gradient="analytic", fd_step=1e-6, ftol_rel=1e-10, xtol_rel=1e-9,
+          stop_flag=None):
+    """Pose the rig so its contact points meet their targets (Eq. 5.1).
+
+    ``hand_faces``/``hand_bary``: surface points of the rig's rest skin;
+    ``target_xyz``/``target_normals``: the paired object points (world,
+    scene units) and their outward normals.  ``theta0`` start (default the
+    rig's current pose), ``prior`` theta_P (default ``rig.rest_theta``),
+    ``weights`` {'distance', 'normal', 'prior'} scalars or per-point /
+    per-DOF arrays, ``locked`` DOF indices or a bool mask kept at theta0.
+    ``method``: one of METHODS; ``gradient`` 'analytic' or 'forward'
+    (finite differences, step ``fd_step`` per DOF, NLopt LD_* methods).
+    ``callback(theta, total, evaluation)`` is called after every
+    evaluation; returning True stops the solve (best point kept).
+    ``max_iter`` bounds evaluations (NLopt) or iterations (LM).
+    """
+    if method not in METHODS:
+        raise ContactEditError(f"Unknown solver {method!r}; choose one of {', '.join(METHODS)}")
+    obj = GraspObjective(rig, hand_faces, hand_bary, target_xyz, target_normals, theta0, prior,
+                         weights, locked, length_unit)
+    x0 = np.clip(obj.theta0[obj.free], obj.lower, obj.upper)
+    t0 = time.perf_counter()
+    history = []
+    if method == "LM":
+        x, status, iters = _solve_lm(obj, x0, max_iter, callback, history)
+    else:
+        x, status, iters = _solve_nlopt(obj, x0, method, max_iter, callback, history, gradient,
+                                        fd_step, ftol_rel, xtol_rel, stop_flag)
+    elapsed = time.perf_counter() - t0
+    theta = obj.full(x)
+    terms = obj.terms(theta)
+    P, U = rig.skin(theta, obj.bind)
+    d = np.linalg.norm(P - obj.q, axis=1)
+    return GraspResult(theta=theta, objective=terms, iterations=iters, evaluations=obj.n_eval,
+                       time=elapsed, status=status, method=method,
+                       contact_distance={"mean": float(d.mean()), "max": float(d.max())},
+                       normal_alignment=float(-(U * obj.m).sum(axis=1).mean()), history=history)
+
+
+def _solve_nlopt(obj, x0, method, max_iter, callback, history, gradient, fd_step, ftol_rel,
+                 xtol_rel, stop_flag):
+    import nlopt
+    alg = getattr(nlopt, method)
+    n = len(x0)
+    opt = nlopt.opt(alg, n)
+    f0, _ = obj.value_grad(x0, need_grad=False)
+    scale = 1.0 / max(f0, 1e-300)
+    best = {"f": f0, "x": x0.copy()}
+    failure = []
+
+    def evaluate(x, grad):
+        try:
+            x = np.clip(x, obj.lower, obj.upper)
+            if grad.size:
+                if gradient == "analytic":
+                    f, g = obj.value_grad(x)
+                else:
+                    f, _ = obj.value_grad(x, need_grad=False)
+                    g = np.empty(n)
+                    for k in range(n):
+                        xk = x.copy()
+                        xk[k] += fd_step
+                        g[k] = (obj.value_grad(xk, need_grad=False)[0] - f) / fd_step
+                grad[:] = g * scale
+            else:
+                f, _ = obj.value_grad(x, need_grad=False)
+            if f < best["f"]:
+                best["f"], best["x"] = f, x.copy()
+            history.append((obj.n_eval, f))
+            stop = callback(obj.full(x), f, obj.n_eval) if callback else False
+            if stop or (stop_flag is not None and stop_flag.is_set()):
+                opt.force_stop()
+            return f * scale
+        except Exception as e:          # NLopt would turn this into a generic failure
+            failure.append(e)
+            opt.force_stop()
+            return np.inf
+
+    opt.set_min_objective(evaluate)
+    opt.set_lower_bounds(obj.lower)
+    opt.set_upper_bounds(obj.upper)
+    opt.set_maxeval(int(max_iter))
+    opt.set_ftol_rel(ftol_rel)
+    opt.set_xtol_rel(xtol_rel)
+    if method == "LN_BOBYQA":
+        opt.set_initial_step(np.minimum(0.1 * (obj.upper - obj.lower), 0.2))
+    status = "success"
+    try:
+        opt.optimize(x0)
+        code = opt.last_optimize_result()
+        status = {nlopt.MAXEVAL_REACHED: "max_iter", nlopt.FTOL_REACHED: "converged",
+                  nlopt.XTOL_REACHED: "converged", nlopt.SUCCESS: "converged",
+                  nlopt.STOPVAL_REACHED: "converged",
+                  nlopt.FORCED_STOP: "stopped"}.get(code, f"nlopt code {code}")
+    except nlopt.ForcedStop:
+        status = "stopped"
+    except nlopt.RoundoffLimited:
+        status = "roundoff_limited"
+    except (ValueError, RuntimeError) as e:
+        if failure:
+            pass
+        else:
+            status = f"failed: {e}"
+    if failure:
+        e = failure[0]
+        if isinstance(e, ContactEditError):
+            raise e
+        raise ContactEditError(f"The solver stopped on an error: {e}") from e
+    if status.startswith("failed") and best["f"] >= f0:
+        raise ContactEditError(f"The solver ({method}) {status}")
+    return best["x"], status, obj.n_eval
+
+
+def _solve_lm(obj, x0, max_iter, callback, history):
+    try:
+        from mujoco import minimize
+    except ImportError:
+        raise ContactEditError("The Levenberg-Marquardt solver needs the mujoco package") from None
+    def residual(x):
+        x = np.asarray(x, float)
+        if x.ndim == 1:
+            return obj.residuals(x)
+        return np.stack([obj.residuals(x[:, j]) for j in range(x.shape[1])], axis=1)
+
+    def jacobian(x, r):
+        return obj.residual_jacobian(np.asarray(x, float).reshape(-1))[1]
+
+    class _Stop(Exception):
+        pass
+
+    state = {"it": 0, "x": x0.copy()}
+
+    def it_cb(trace):
+        state["it"] = len(trace)
+        last = trace[-1]
+        x = np.asarray(last.candidate, float).reshape(-1)
+        f = 2.0 * float(last.objective)          # mujoco's quadratic norm is |r|^2 / 2
+        state["x"] = x
+        history.append((len(trace), f))
+        if callback and callback(obj.full(x), f, len(trace)):
+            raise _Stop()
+
+    try:
+        x, trace = minimize.least_squares(x0.astype(float), residual, bounds=[obj.lower, obj.upper],
+                                          jacobian=jacobian, max_iter=int(max_iter), verbose=0,
+                                          iter_callback=it_cb, xtol=1e-8, gtol=1e-8)
+        status = "converged" if len(trace) < max_iter else "max_iter"
+        return np.asarray(x).reshape(-1), status, len(trace)
+    except _Stop:
+        return state["x"], "stopped", state["it"]

@@ -1,0 +1,348 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Rig kinematics: Blender-exact forward kinematics + linear blend skinning.
+
+A :class:`Rig` is plain numpy (no bpy); ``operators.bridge.rig_from_blender``
+builds one from an armature and its skinned mesh.  Frames and units:
+
+* bone matrices are in armature space (Blender's ``bone.matrix_local`` and
+  ``pose_bone.matrix``), scene units;
+* ``arm_world`` maps armature space to world space;
+* skin positions/normals are given and returned in **world space** (scene
+  units); theta holds radians for rotation DOFs, scene units for locations.
+
+FK (DESIGN.md 5): ``pose_b = pose_parent @ rest_parent^-1 @ rest_b @ basis_b``
+with ``basis = T(loc) @ R(rot) @ S(scale)``; the skinning matrix of bone b is
+``arm_world @ pose_b @ rest_b^-1 @ arm_world^-1``.
+"""
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..contact_edit.errors import ContactEditError
+
+AXES = "XYZ"
+
+
+_EYE4 = np.eye(4)
+
+
+_PLANES = [(1, 2), (2, 0), (0, 1)]
+
+
+def axis_rotation(axis, angle):
+    """4x4 rotation about the bone-local axis 0/1/2 by ``angle`` radians."""
+    c, s = math.cos(angle), math.sin(angle)
+    R = _EYE4.copy()
+    i, j = _PLANES[axis]
+    R[i, i] = c
+    R[i, j] = -s
+    R[j, i] = s
+    R[j, j] = c
+    return R
+
+
+_GEN_ROT = []
+for _a in range(3):
+    _G = np.zeros((4, 4))
+    _i, _j = [(1, 2), (2, 0), (0, 1)][_a]
+    _G[_i, _j], _G[_j, _i] = -1.0, 1.0
+    _GEN_ROT.append(_G)
+_GEN_LOC = []
+for _a in range(3):
+    _G = np.zeros((4, 4))
+    _G[_a, 3] = 1.0
+    _GEN_LOC.append(_G)
+
+
+@dataclass(frozen=True)
+class Dof:
+    """One degree of freedom: ``kind`` 'rot' or 'loc' of ``bone`` about/along
+    bone-local ``axis`` (0, 1, 2 = X, Y, Z)."""
+    bone: int
+    kind: str
+    axis: int
+    name: str
+
+
+class Binding:
+    """Skin binding of n points: rest positions X, rest normals N (world),
+    weights W (n, B); plus the sparse (point, bone) entries grouped by bone
+    that the fast evaluation uses."""
+
+    def __init__(self, X, N, W):
+        import scipy.sparse as sp
+        self.X, self.N, self.W = (np.asarray(a, float) for a in (X, N, W))
+        rows, bones = np.nonzero(self.W)
+        order = np.lexsort((rows, bones))
+        self.rows, self.bones = rows[order], bones[order]
+        self.w = self.W[self.rows, self.bones]
+        self.present, self.starts = np.unique(self.bones, return_index=True)
+        self.ends = np.append(self.starts[1:], len(self.rows))
+        E = len(self.rows)
+        self.S = sp.csr_matrix((self.w, (self.rows, np.arange(E))), shape=(len(self.X), E))
+        self.Xe, self.Ne = self.X[self.rows], self.N[self.rows]
+
+    def __len__(self):
+        return len(self.X)
+
+
+class Rig:
+    """Bones, DOFs, bounds and LBS skin of an articulated character.
+
+    Parameters (all numpy):
+      names (B,), parent (B,) int (-1 = none, parents before children),
+      rest (B, 4, 4) armature-space rest matrices (``bone.matrix_local``),
+      order (B,) Euler orders as strings ('XYZ' ... as Blender),
+      loc0, rot0, scale0 (B, 3) the pose channels of locked axes,
+      dofs list of :class:`Dof`, lower/upper/rest_theta (D,),
+      arm_world (4, 4), X (V, 3) rest skin positions in world space,
+      N (V, 3) rest skin normals in world space, weights (V, B) normalized.
+    """
+
+    def __init__(self, names, parent, rest, order, loc0, rot0, scale0, dofs, lower, upper,
+                 rest_theta, arm_world, X, N, weights, faces=None):
+        self.names = list(names)
+        self.parent = np.asarray(parent, np.int64)
+        self.rest = np.asarray(rest, float)
+        self.order = list(order)
+        self.loc0, self.rot0, self.scale0 = (np.asarray(a, float).copy() for a in (loc0, rot0, scale0))
+        self.dofs = list(dofs)
+        self.lower = np.asarray(lower, float).copy()
+        self.upper = np.asarray(upper, float).copy()
+        self.rest_theta = np.asarray(rest_theta, float).copy()
+        self.arm_world = np.asarray(arm_world, float)
+        self.arm_world_inv = np.linalg.inv(self.arm_world)
+        self.X = np.asarray(X, float)
+        self.N = np.asarray(N, float)
+        self.faces = None if faces is None else np.asarray(faces, np.int64)
+        W = np.asarray(weights, float)
+        if W.shape != (len(self.X), len(self.names)):
+            raise ContactEditError("Skin weights must have one row per vertex and one column per bone")
+        s = W.sum(axis=1)
+        if (s <= 0).any():
+            raise ContactEditError(f"{int((s <= 0).sum())} skin vertices have no bone weights: "
+                                   "assign them to a vertex group of a deforming bone")
+        self.W = W / s[:, None]
+        B = len(self.names)
+        if (self.parent >= np.arange(B)).any():
+            raise ContactEditError("Bones must be listed parents first")
+        self.rest_inv = np.linalg.inv(self.rest)
+        self.rel = np.array([self.rest[b] if self.parent[b] < 0 else
+                             self.rest_inv[self.parent[b]] @ self.rest[b] for b in range(B)])
+        # descendant indicator C[b, k]: bone b moves with DOF k
+        desc = np.eye(B, dtype=bool)
+        for b in range(B - 1, -1, -1):
+            p = self.parent[b]
+            if p >= 0:
+                desc[p] |= desc[b]
+        self.moves = np.array([desc[d.bone] for d in self.dofs], bool).T if self.dofs else np.zeros((B, 0), bool)
+        self.D = len(self.dofs)
+        self._C = self.moves.astype(float)
+        self._order_idx = [[AXES.index(c) for c in o] for o in self.order]
+        self._dof_of = {}
+        for k, d in enumerate(self.dofs):
+            self._dof_of.setdefault(d.bone, []).append(k)
+        self._E = np.array([_GEN_LOC[d.axis] if d.kind == "loc" else _GEN_ROT[d.axis]
+                            for d in self.dofs]).reshape(-1, 4, 4)
+
+    # ------------------------------------------------------------ basics
+    @property
+    def n_dofs(self):
+        return self.D
+
+    def dof_names(self):
+        return [d.name for d in self.dofs]
+
+    def check_theta(self, theta):
+        theta = np.asarray(theta, float).reshape(-1)
+        if theta.shape != (self.D,):
+            raise ContactEditError(f"Pose vector has {theta.size} values, the rig has {self.D} DOFs")
+        if not np.isfinite(theta).all():
+            raise ContactEditError("Pose vector contains NaN or infinite values")
+        return theta
+
+    def channels(self, theta):
+        """(loc, rot, scale) pose channels (B, 3) for theta."""
+        loc, rot = self.loc0.copy(), self.rot0.copy()
+        for d, v in zip(self.dofs, theta):
+            (loc if d.kind == "loc" else rot)[d.bone, d.axis] = v
+        return loc, rot, self.scale0
+
+    # ------------------------------------------------------------ FK
+    def _fk(self, theta, with_generators=False):
+        """Pose matrices (B, 4, 4) and, optionally, the world-space generator
+        G_k (D, 4, 4) of every DOF: d(world point)/d theta_k = G_k @ point."""
+        loc, rot, scale = self.channels(theta)
+        B = len(self.names)
+        pose = np.empty((B, 4, 4))
+        frames = np.empty((self.D, 4, 4)) if with_generators else None
+        dof_of = self._dof_of
+        scale_h = np.ones((B, 4))
+        scale_h[:, :3] = scale
+        for b in range(B):
+            p = self.parent[b]
+            base = self.rel[b] if p < 0 else pose[p] @ self.rel[b]
+            M = base.copy()
+            M[:3, 3] += base[:3, :3] @ loc[b]
+            Rm = M
+            partial = [None] * 3
+            # Blender Euler 'ABC': matrix = R_C @ R_B @ R_A (A applied first)
+            for a in self._order_idx[b][::-1]:
+                ang = rot[b, a]
+                if ang != 0.0:
+                    Rm = Rm @ axis_rotation(a, ang)
+                partial[a] = Rm
+            pose[b] = Rm * scale_h[b]
+            if with_generators:
+                for k in dof_of.get(b, ()):
+                    d = self.dofs[k]
+                    frames[k] = M if d.kind == "loc" else partial[d.axis]
+        if not with_generators:
+            return pose, None
+        F = self.arm_world @ frames
+        gens = F @ self._E @ np.linalg.inv(F)
+        return pose, gens
+
+    def skin_matrices(self, theta, with_generators=False):
+        """World-space skinning matrices K (B, 4, 4) (+ generators)."""
+        pose, gens = self._fk(self.check_theta(theta), with_generators)
+        K = self.arm_world @ pose @ self.rest_inv @ self.arm_world_inv
+        return K, gens
+
+    def bone_matrices(self, theta):
+        """Armature-space pose matrices, as Blender's ``pose_bone.matrix``."""
+        return self._fk(self.check_theta(theta))[0]
+
+    # ------------------------------------------------------------ skinning
+    def binding(self, faces, bary):
+        """:class:`Binding` of surface points (faces, bary) of the rest mesh,
+        by barycentric interpolation of positions, normals and weights (exact
+        for positions, LBS being linear)."""
+        if self.faces is None:
+            raise ContactEditError("This rig has no skin faces; bind points by vertex instead")
+        faces = np.asarray(faces, np.int64)
+        bary = np.asarray(bary, float)
+        if len(faces) and (faces.min() < 0 or faces.max() >= len(self.faces)):
+            raise ContactEditError("A contact point refers to a face the hand mesh does not have")
+        idx = self.faces[faces]
+        X = np.einsum("nc,ncd->nd", bary, self.X[idx])
+        N = np.einsum("nc,ncd->nd", bary, self.N[idx])
+        W = np.einsum("nc,ncb->nb", bary, self.W[idx])
+        return Binding(X, N, W)
+
+    def vertex_binding(self, vertices=None):
+        """:class:`Binding` of skin vertices (default: all)."""
+        v = slice(None) if vertices is None else np.asarray(vertices, np.int64)
+        return Binding(self.X[v], self.N[v], self.W[v])
+
+    @staticmethod
+    def _per_bone(K, X, N):
+        """Y (n,B,3) = K_b applied to X, R (n,B,3) = K_b's linear part on N."""
+        B = len(K)
+        Kl = K[:, :3, :3].reshape(3 * B, 3)
+        Y = (X @ Kl.T + K[:, :3, 3].reshape(-1)).reshape(len(X), B, 3)
+        R = (N @ Kl.T).reshape(len(N), B, 3)
+        return Y, R
+
+    def _forward(self, theta, bnd, with_generators=False):
+        """Per-entry posed positions/normals (grouped by bone) and P, M."""
+        K, G = self.skin_matrices(theta, with_generators)
+        Ye = np.empty_like(bnd.Xe)
+        Re = np.empty_like(bnd.Ne)
+        for b, s0, s1 in zip(bnd.present, bnd.starts, bnd.ends):
+            L = K[b, :3, :3]
+            Ye[s0:s1] = bnd.Xe[s0:s1] @ L.T + K[b, :3, 3]
+            Re[s0:s1] = bnd.Ne[s0:s1] @ L.T
+        P = bnd.S @ Ye
+        M = bnd.S @ Re
+        return G, Ye, Re, P, M
+
+    def skin(self, theta, binding=None):
+        """Posed world positions and unit normals of bound points (default:
+        all skin vertices)."""
+        if binding is None:
+            binding = self._all_vertices()
+        *_, P, M = self._forward(theta, binding)
+        return P, M / np.linalg.norm(M, axis=1, keepdims=True)
+
+    def _all_vertices(self):
+        if getattr(self, "_vb", None) is None:
+            self._vb = self.vertex_binding()
+        return self._vb
+
+    def pose(self, theta):
+        """(V, N) of all skin vertices at theta, world space."""
+        return self.skin(theta)
+
+    def points(self, theta, faces, bary):
+        """(xyz, normals) of surface points (faces, bary) at theta."""
+        return self.skin(theta, self.binding(faces, bary))
+
+    def skin_vjp(self, theta, bnd, loss_grad):
+        """Value and gradient of a loss of the posed points.
+
+        ``loss_grad(P, U) -> (value, dL/dP (n,3), dL/dU (n,3))``; returns
+        (value, dL/dtheta (D,)) from one forward pass and per-bone moments
+        (about three skin evaluations, whatever the DOF count)."""
+        G, Ye, Re, P, M = self._forward(theta, bnd, with_generators=True)
+        nrm = np.linalg.norm(M, axis=1)
+        U = M / nrm[:, None]
+        value, gP, gU = loss_grad(P, U)
+        # through the normalization: dL/dM = (I - U U^T) gU / |M|
+        gM = (gU - U * (U * gU).sum(axis=1, keepdims=True)) / nrm[:, None]
+        w = bnd.w[:, None]
+        gPe, gMe = w * gP[bnd.rows], w * gM[bnd.rows]
+        B = len(self.names)
+        Q = np.zeros((B, 3, 3))
+        for b, s0, s1 in zip(bnd.present, bnd.starts, bnd.ends):
+            Q[b] = gPe[s0:s1].T @ Ye[s0:s1] + gMe[s0:s1].T @ Re[s0:s1]
+        Q = Q.reshape(B, 9)
+        q = np.zeros((B, 3))
+        q[bnd.present] = np.add.reduceat(gPe, bnd.starts, axis=0)
+        C = self._C
+        Z = (C.T @ Q).reshape(-1, 3, 3)
+        z = C.T @ q
+        g = (G[:, :3, :3] * Z).sum(axis=(1, 2)) + (G[:, :3, 3] * z).sum(axis=1)
+        return value, g
+
+    def jacobians(self, theta, bnd):
+        """Positions P (n,3), unit normals U (n,3) and their dense Jacobians
+        JP, JU (n, D, 3) at theta for a :class:`Binding`."""
+        K, G = self.skin_matrices(theta, with_generators=True)
+        W = bnd.W
+        Y, R = self._per_bone(K, bnd.X, bnd.N)
+        P = (W[:, :, None] * Y).sum(axis=1)
+        M = (W[:, :, None] * R).sum(axis=1)
+        C = self._C
+        n, B = W.shape
+        WY = W[:, :, None] * Y
+        WR = W[:, :, None] * R
+        # downstream sums per DOF as one matmul each: (3n, B) @ (B, D)
+        Yk = (WY.transpose(0, 2, 1).reshape(3 * n, B) @ C).reshape(n, 3, -1).transpose(2, 0, 1)
+        Rk = (WR.transpose(0, 2, 1).reshape(3 * n, B) @ C).reshape(n, 3, -1).transpose(2, 0, 1)
+        Sk = W @ C
+        L, t = G[:, :3, :3], G[:, :3, 3]
+        LT = L.transpose(0, 2, 1)
+        JP = (Yk @ LT + Sk.T[:, :, None] * t[:, None, :]).transpose(1, 0, 2)    # (n,D,3)
+        JM = (Rk @ LT).transpose(1, 0, 2)
+        nrm = np.linalg.norm(M, axis=1)
+        U = M / nrm[:, None]
+        JU = (JM - U[:, None, :] * (JM * U[:, None, :]).sum(axis=2)[:, :, None]) / nrm[:, None, None]
+        return P, U, JP, JU
+
+    def dof_index(self, bone_names):
+        """Indices of the DOFs of the named bones (for locking)."""
+        want = set(bone_names)
+        missing = want - set(self.names)
+        if missing:
+            raise ContactEditError(f"The rig has no bone named {sorted(missing)[0]!r}")
+        return np.array([k for k, d in enumerate(self.dofs) if self.names[d.bone] in want], np.int64)
+
+    def bounding_size(self):
+        """Diagonal of the rest skin's bounding box (scene units)."""
+        return float(np.linalg.norm(self.X.max(axis=0) - self.X.min(axis=0)))
+
+    def dominant_bone(self):
+        """Index of the bone with the largest weight, per skin vertex."""
+        return np.argmax(self.W, axis=1)

@@ -1,0 +1,52 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Run inside a real Blender (--background): build the default scene with
+assets/build.py, pair the default contact set with the mug, and solve the
+grasp through the installed extension's operator (EXEC, as a batch job).
+Prints one RESULT line."""
+import json
+import pathlib
+import sys
+
+import addon_utils
+import bpy
+import numpy as np
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "scripts"))
+mod = "bl_ext.user_default.contact_edit"
+out = {"blender": bpy.app.version_string, "python": sys.version.split()[0]}
+bpy.ops.wm.read_factory_settings(use_empty=True)      # (this resets add-ons: enable after it)
+addon_utils.enable(mod, default_set=True)
+import importlib  # noqa: E402
+bridge = importlib.import_module(mod + ".operators.bridge")
+storage = importlib.import_module(mod + ".operators.storage")
+import nlopt  # noqa: E402
+out["nlopt"] = nlopt.__file__
+
+from extpath import load_extension  # noqa: E402
+load_extension()                     # assets/ use the path-loaded package
+from contact_edit_ext import contact_edit as core  # noqa: E402
+from assets import build  # noqa: E402
+from assets.contacts import default_mug_pairs  # noqa: E402
+
+out["scene"] = build.build_scene(bpy, core)
+hand, mug_obj = bpy.data.objects["CE_Hand"], bpy.data.objects["CE_Mug"]
+from contact_edit_ext.operators import bridge as local_bridge  # noqa: E402  (same classes as assets/)
+pairs = default_mug_pairs(local_bridge.surface_mesh(hand), local_bridge.surface_mesh(mug_obj), mug_obj.location)
+storage.write_pairs(hand, mug_obj, pairs)
+# staged, as an artist would: wrist first, then everything
+r1 = bpy.ops.contact_edit.solve_grasp(armature="CE_HandRig", hand="CE_Hand", only_bones="wrist")
+r2 = bpy.ops.contact_edit.solve_grasp(armature="CE_HandRig", hand="CE_Hand", insert_keyframe=True)
+out["ops"] = [sorted(r1), sorted(r2)]
+arm = bpy.data.objects["CE_HandRig"]
+rep = json.loads(arm["contact_edit_report"])
+out["report"] = {k: rep[k] for k in ("status", "evaluations", "contact_distance", "normal_alignment",
+                                     "penetration", "prior")}
+rig = bridge.rig_from_blender(arm, hand)
+theta = bridge.get_pose(arm, rig)
+bpy.context.view_layer.update()
+Vb = bridge.world_arrays(hand, evaluated=True)[0]
+out["fk_parity"] = float(np.abs(rig.pose(theta)[0] - Vb).max())
+addon_utils.disable(mod, default_set=True)
+print("RESULT " + json.dumps(out))

@@ -1,0 +1,280 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Tier (b), in-process bpy module: the default assets, FK + LBS parity with
+Blender's evaluated mesh, the rig bridge's error cases, recovery of a known
+pose on the default hand, and the grasp operators through EXEC."""
+import json
+import pathlib
+import sys
+
+import numpy as np
+import pytest
+
+bpy = pytest.importorskip("bpy")
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT))
+
+from contact_edit_ext import register, unregister          # noqa: E402
+from contact_edit_ext.contact_edit import ContactEditError   # noqa: E402
+from contact_edit_ext.contact_edit.pairing import gather   # noqa: E402
+from contact_edit_ext.operators import bridge, storage      # noqa: E402
+from contact_edit_ext.solvers import grasp                  # noqa: E402
+
+SCENE = ROOT / "assets" / "default_scene.blend"
+
+
+@pytest.fixture(scope="module", autouse=True)
+def extension():
+    register()
+    yield
+    unregister()
+
+
+def open_default():
+    bpy.ops.wm.open_mainfile(filepath=str(SCENE))
+    return bpy.data.objects["CE_HandRig"], bpy.data.objects["CE_Hand"]
+
+
+def evaluated_world(obj):
+    bpy.context.view_layer.update()
+    return bridge.world_arrays(obj, evaluated=True)[0]
+
+
+def test_default_scene_holds_valid_assets():
+    arm, hand = open_default()
+    genus = {}
+    for name in ("CE_Hand", "CE_Box", "CE_Sphere", "CE_Cylinder", "CE_Mug", "CE_Scissors", "CE_Rock"):
+        m = bridge.surface_mesh(bpy.data.objects[name])        # validates manifold + orientation
+        assert (m.opp >= 0).all(), name                       # watertight
+        E = 3 * m.n_faces // 2
+        genus[name] = (2 - (m.n_vertices - E + m.n_faces)) // 2
+    assert genus == {"CE_Hand": 0, "CE_Box": 0, "CE_Sphere": 0, "CE_Cylinder": 0, "CE_Mug": 1,
+                     "CE_Scissors": 2, "CE_Rock": 0}
+    assert 10_000 <= len(hand.data.polygons) <= 30_000
+    rig = bridge.rig_from_blender(arm, hand)
+    assert rig.n_dofs == 26
+    assert np.allclose(rig.W.sum(axis=1), 1.0)
+    assert ((rig.W > 0).sum(axis=1) <= 4).all()
+    limits = [c for pb in arm.pose.bones for c in pb.constraints if c.type == "LIMIT_ROTATION"]
+    assert len(limits) == 15
+    # bounds come from the constraints: index MCP flexion -20..90 degrees
+    k = rig.dof_names().index("index.01.rot.X")
+    assert np.degrees([rig.lower[k], rig.upper[k]]) == pytest.approx([-20, 90])
+
+
+def test_committed_scene_matches_its_generator():
+    """assets/build.py regenerates what assets/default_scene.blend holds."""
+    from assets import build
+    from contact_edit_ext import contact_edit as core
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    info = build.build_scene(bpy, core)
+    arm, hand = open_default()
+    for name, v in info.items():
+        assert len(bpy.data.objects[name].data.polygons) == v["faces"], name
+
+
+def test_fk_parity_default_hand():
+    arm, hand = open_default()
+    rig = bridge.rig_from_blender(arm, hand)
+    rng = np.random.default_rng(0)
+    for _ in range(4):
+        th = rng.uniform(rig.lower, rig.upper)
+        th[:3] = rng.uniform(-0.1, 0.1, 3)
+        bridge.set_pose(arm, rig, th)
+        err = np.abs(rig.pose(th)[0] - evaluated_world(hand)).max()
+        assert err < 1e-5
+        assert np.abs(bridge.get_pose(arm, rig) - th).max() < 1e-6
+
+
+def build_random_rig(seed):
+    """Armature with rolls, unconnected parent offsets, mixed rotation modes,
+    non-uniform pose scales, a rotated non-uniformly scaled armature object
+    and a mesh child with its own offset, skinned with random weights."""
+    import mathutils
+    rng = np.random.default_rng(seed)
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    arm_data = bpy.data.armatures.new("R")
+    arm = bpy.data.objects.new("R", arm_data)
+    bpy.context.scene.collection.objects.link(arm)
+    arm.location = (0.3, -0.2, 0.1)
+    arm.rotation_euler = (0.3, -0.5, 0.8)
+    arm.scale = (1.3, 0.8, 1.1)
+    bpy.context.view_layer.objects.active = arm
+    bpy.ops.object.mode_set(mode="EDIT")
+    names, heads = [], []
+    for i in range(6):
+        e = arm_data.edit_bones.new(f"b{i}")
+        parent = None if i == 0 else arm_data.edit_bones[f"b{rng.integers(0, i)}"]
+        h = np.zeros(3) if parent is None else np.array(parent.tail) + rng.normal(0, 0.05, 3)
+        e.head = h.tolist()
+        e.tail = (h + rng.normal(0, 0.3, 3)).tolist()
+        e.roll = float(rng.uniform(-np.pi, np.pi))
+        e.parent = parent
+        names.append(e.name)
+        heads.append(h)
+    bpy.ops.object.mode_set(mode="OBJECT")
+    modes = ["XYZ", "ZXY", "QUATERNION", "YZX", "AXIS_ANGLE", "ZYX"]
+    for i, pb in enumerate(arm.pose.bones):
+        pb.rotation_mode = modes[i]
+        pb.scale = tuple(rng.uniform(0.8, 1.25, 3))
+        pb.lock_scale = (True, True, True)
+        if i % 2:
+            pb.lock_rotation = (False, True, False)
+        pb.lock_location = (i != 0,) * 3
+    bpy.ops.mesh.primitive_ico_sphere_add(subdivisions=3, radius=0.6)
+    me_obj = bpy.context.active_object
+    me_obj.location = (0.1, 0.2, -0.1)
+    me_obj.parent = arm
+    me_obj.matrix_parent_inverse = mathutils.Matrix.Identity(4)
+    for n in names:
+        g = me_obj.vertex_groups.new(name=n)
+        idx = rng.choice(len(me_obj.data.vertices), 80, replace=False).tolist()
+        for v in idx:
+            g.add([v], float(rng.uniform(0.1, 1.0)), "REPLACE")
+    g0 = me_obj.vertex_groups[names[0]]
+    g0.add(list(range(len(me_obj.data.vertices))), 0.05, "ADD")
+    mod = me_obj.modifiers.new("Armature", "ARMATURE")
+    mod.object = arm
+    bpy.context.view_layer.update()
+    return arm, me_obj
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_fk_parity_randomized_rig(seed):
+    arm, me_obj = build_random_rig(seed)
+    rig = bridge.rig_from_blender(arm, me_obj)
+    assert {d.kind for d in rig.dofs} == {"loc", "rot"}
+    rng = np.random.default_rng(seed + 10)
+    for _ in range(3):
+        th = rig.rest_theta + rng.uniform(-0.8, 0.8, rig.n_dofs) * np.array(
+            [0.2 if d.kind == "loc" else 1.0 for d in rig.dofs])
+        bridge.set_pose(arm, rig, th)
+        assert np.abs(rig.pose(th)[0] - evaluated_world(me_obj)).max() < 1e-5
+
+
+def test_unsupported_setups_are_named():
+    arm, me_obj = build_random_rig(3)
+    me_obj.modifiers["Armature"].use_deform_preserve_volume = True
+    with pytest.raises(ContactEditError, match="dual quaternion"):
+        bridge.rig_from_blender(arm, me_obj)
+    me_obj.modifiers["Armature"].use_deform_preserve_volume = False
+    me_obj.shape_key_add(name="Basis")
+    me_obj.shape_key_add(name="Smile")
+    with pytest.raises(ContactEditError, match="shape keys"):
+        bridge.rig_from_blender(arm, me_obj)
+    me_obj.shape_key_clear()
+    c = arm.pose.bones["b2"].constraints.new("COPY_ROTATION")
+    with pytest.raises(ContactEditError, match="COPY_ROTATION"):
+        bridge.rig_from_blender(arm, me_obj)
+    arm.pose.bones["b2"].constraints.remove(c)
+    me_obj.modifiers.new("Sub", "SUBSURF")
+    with pytest.raises(ContactEditError, match="Sub"):
+        bridge.rig_from_blender(arm, me_obj)
+    with pytest.raises(ContactEditError, match="armature"):
+        bridge.rig_from_blender(me_obj, me_obj)
+
+
+def test_recovery_of_a_known_pose_on_the_default_hand():
+    arm, hand = open_default()
+    rig = bridge.rig_from_blender(arm, hand)
+    rng = np.random.default_rng(1)
+    f = rng.integers(0, len(rig.faces), 2000)
+    b = rng.dirichlet([1, 1, 1], 2000)
+    th = rig.lower + (rig.upper - rig.lower) * rng.uniform(0.2, 0.5, rig.n_dofs)
+    th[:3] = (0.01, -0.02, 0.015)
+    th[3:6] = (0.2, -0.1, 0.15)
+    q, n = rig.points(th, f, b)
+    r = grasp.solve(rig, f, b, q, -n, weights={"prior": 0.0})
+    assert r.status == "converged"
+    assert np.abs(r.theta - th).max() <= 0.01
+    assert r.contact_distance["max"] <= 1e-4 * rig.bounding_size()
+
+
+def _default_pairs():
+    from assets.contacts import default_mug_pairs
+    mug_obj = bpy.data.objects["CE_Mug"]
+    mug = bridge.surface_mesh(mug_obj)
+    pairs = default_mug_pairs(bridge.surface_mesh(bpy.data.objects["CE_Hand"]), mug, mug_obj.location,
+                              names=("palm", "thumb tip", "index tip", "middle tip", "ring tip"))
+    return pairs, mug
+
+
+def test_solve_grasp_operator_batch_prior_keyframe_and_reload(tmp_path):
+    arm, hand = open_default()
+    mug_obj = bpy.data.objects["CE_Mug"]
+    before = [tuple(pb.rotation_euler) for pb in arm.pose.bones]
+    # no pairs yet: a clear error, the pose untouched
+    # (an ERROR report reaches a script as RuntimeError with the message)
+    with pytest.raises(RuntimeError, match="no contact pairs"):
+        bpy.ops.contact_edit.solve_grasp(armature="CE_HandRig", hand="CE_Hand")
+    assert [tuple(pb.rotation_euler) for pb in arm.pose.bones] == before
+    pairs, mug = _default_pairs()
+    storage.write_pairs(hand, mug_obj, pairs)
+    r = bpy.ops.contact_edit.solve_grasp(armature="CE_HandRig", hand="CE_Hand", insert_keyframe=True)
+    assert r == {"FINISHED"}
+    rep = json.loads(arm["contact_edit_report"])
+    assert rep["status"] == "converged"
+    assert rep["contact_distance"]["mean"] < 0.004
+    assert rep["penetration"]["max_depth"] < 0.005
+    rig = bridge.rig_from_blender(arm, hand)
+    theta = bridge.get_pose(arm, rig)
+    assert np.abs(theta - np.array(arm["contact_edit_last_solution"])).max() < 1e-6
+    assert arm.animation_data.action is not None
+    # the second solve uses the first solution as its prior (5.3.4): released
+    # from the rest pose, the contacts get closer and the pose stays near
+    r = bpy.ops.contact_edit.solve_grasp(armature="CE_HandRig", hand="CE_Hand")
+    assert r == {"FINISHED"}
+    rep2 = json.loads(arm["contact_edit_report"])
+    assert rep2["contact_distance"]["mean"] < rep["contact_distance"]["mean"]
+    assert np.abs(bridge.get_pose(arm, rig) - theta).max() < 0.1
+    assert bpy.ops.contact_edit.reset_prior(armature="CE_HandRig") == {"FINISHED"}
+    assert "contact_edit_last_solution" not in arm
+    path = str(tmp_path / "grasp.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=path)
+    bpy.ops.wm.open_mainfile(filepath=path)
+    obj, again = storage.read_pairs(bpy.data.objects["CE_Hand"])
+    assert obj.name == "CE_Mug"
+    q1 = gather(pairs, mug)[2]
+    q2 = gather(again, bridge.surface_mesh(obj))[2]
+    assert np.abs(q1 - q2).max() < 1e-12
+
+
+def test_contacts_from_pose_then_resolve():
+    arm, hand = open_default()
+    mug_obj = bpy.data.objects["CE_Mug"]
+    pairs, mug = _default_pairs()
+    rig = bridge.rig_from_blender(arm, hand)
+    hf, hb, q, m, w = gather(pairs, mug)
+    sol = grasp.solve(rig, hf, hb, q, m, weights={"prior": grasp.default_prior_weights(rig)})
+    bridge.set_pose(arm, rig, sol.theta)
+    r = bpy.ops.contact_edit.contacts_from_pose(armature="CE_HandRig", hand="CE_Hand", target="CE_Mug",
+                                                distance=0.004, cutoff=0.01)
+    assert r == {"FINISHED"}
+    _, found = storage.read_pairs(hand)
+    names = {p.name for p in found}
+    assert {"wrist", "thumb.03", "index.03", "middle.03"} <= names
+    # every pair is within the cutoff at the pose it came from
+    hf2, hb2, q2, m2, _ = gather(found, mug)
+    P, _ = rig.points(sol.theta, hf2, hb2)
+    assert np.linalg.norm(P - q2, axis=1).max() <= 0.01 + 1e-9
+    # a re-solve from a disturbed pose comes back
+    th = sol.theta.copy()
+    th[rig.dof_names().index("index.02.rot.X")] += 0.3
+    bridge.set_pose(arm, rig, th)
+    assert bpy.ops.contact_edit.solve_grasp(armature="CE_HandRig", hand="CE_Hand", prior="REST",
+                                            weight_prior=0.0) == {"FINISHED"}
+    back = bridge.get_pose(arm, rig)
+    assert abs(back[rig.dof_names().index("index.02.rot.X")] - sol.theta[rig.dof_names().index(
+        "index.02.rot.X")]) < 0.05
+    # an object that is not a closed manifold: a clear error, nothing changes
+    fan = bpy.data.objects.new("Fan", bridge.mesh_from_arrays(
+        bpy, "Fan", np.array([[0, 0, 0], [1, 0, 0], [0.5, 1, 0], [0.5, -1, 0], [0.5, 0, 1.0]]),
+        np.array([[0, 1, 2], [1, 0, 3], [0, 1, 4]])))
+    bpy.context.scene.collection.objects.link(fan)
+    with pytest.raises(ContactEditError, match="Fan"):
+        bridge.surface_mesh(fan)
+    storage.write_pairs(hand, fan, found)
+    before = bridge.get_pose(arm, rig)
+    with pytest.raises(RuntimeError, match="Fan"):
+        bpy.ops.contact_edit.solve_grasp(armature="CE_HandRig", hand="CE_Hand")
+    assert np.array_equal(bridge.get_pose(arm, rig), before)
