@@ -32,27 +32,9 @@ COLORS = {"CE_Hand": (0.80, 0.58, 0.47), "CE_Mug": (0.25, 0.42, 0.72), "CE_Box":
 
 
 def union_remesh(bpy, parts, voxel, smooth=3):
-    """Union of closed parts by Blender's voxel remesh (OpenVDB), smoothed and
-    triangulated; returns (V, F) numpy arrays."""
-    import trimesh
-    soup = trimesh.util.concatenate(parts)
-    from contact_edit_ext.operators.bridge import mesh_from_arrays, mesh_arrays
-    me = mesh_from_arrays(bpy, "_ce_tmp", np.asarray(soup.vertices), np.asarray(soup.faces))
-    ob = bpy.data.objects.new("_ce_tmp", me)
-    bpy.context.scene.collection.objects.link(ob)
-    m = ob.modifiers.new("remesh", "REMESH")
-    m.mode, m.voxel_size, m.adaptivity = "VOXEL", voxel, 0.0
-    if smooth:
-        s = ob.modifiers.new("smooth", "SMOOTH")
-        s.iterations, s.factor = smooth, 0.5
-    ob.modifiers.new("tri", "TRIANGULATE")
-    ev = ob.evaluated_get(bpy.context.evaluated_depsgraph_get())
-    tmp = bpy.data.meshes.new_from_object(ev)
-    V, F = mesh_arrays(tmp)
-    bpy.data.objects.remove(ob)
-    bpy.data.meshes.remove(me)
-    bpy.data.meshes.remove(tmp)
-    return V, F
+    """Union of closed trimesh parts by Blender's voxel remesh (see bridge)."""
+    from contact_edit_ext.operators.bridge import voxel_union
+    return voxel_union(bpy, [(np.asarray(p.vertices), np.asarray(p.faces)) for p in parts], voxel, smooth)
 
 
 def checked(core, name, V, F):

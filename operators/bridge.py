@@ -110,6 +110,14 @@ def _check_supported(arm_obj, mesh_obj):
     if mesh_obj.data.shape_keys is not None and len(mesh_obj.data.shape_keys.key_blocks) > 1:
         raise ContactEditError(f"{mesh_obj.name}: shape keys drive the skin; the solver supports "
                                "bone skinning only (apply or remove the shape keys)")
+    _check_armature(arm_obj)
+    if mesh_obj.parent is not None and mesh_obj.parent_type not in {"OBJECT", "ARMATURE"}:
+        raise ContactEditError(f"{mesh_obj.name}: parent it to the armature object, not to a bone")
+
+
+def _check_armature(arm_obj):
+    if arm_obj is None or arm_obj.type != "ARMATURE":
+        raise ContactEditError("Choose an armature object as the rig")
     for pb in arm_obj.pose.bones:
         bad = [c.type for c in pb.constraints if c.type != "LIMIT_ROTATION" and c.enabled]
         if bad:
@@ -119,8 +127,6 @@ def _check_supported(arm_obj, mesh_obj):
             raise ContactEditError(f"Bone {pb.name}: only full scale and rotation inheritance is supported")
         if pb.bone.use_relative_parent or getattr(pb.bone, "use_local_location", True) is False:
             raise ContactEditError(f"Bone {pb.name}: relative parenting / non-local location is not supported")
-    if mesh_obj.parent is not None and mesh_obj.parent_type not in {"OBJECT", "ARMATURE"}:
-        raise ContactEditError(f"{mesh_obj.name}: parent it to the armature object, not to a bone")
 
 
 def _limits(pb):
@@ -167,6 +173,25 @@ def rig_from_blender(arm_obj, mesh_obj, root=None, root_location=True):
     :func:`get_pose`.  Bounds always contain the current pose.
     """
     _check_supported(arm_obj, mesh_obj)
+    kin = _kinematics(arm_obj, root, root_location, _rest_size(mesh_obj))
+    # skin
+    me = mesh_obj.data
+    V, F = mesh_arrays(me)
+    Mw = np.array(mesh_obj.matrix_world)
+    X = V @ Mw[:3, :3].T + Mw[:3, 3]
+    from ..contact_edit.mesh import SurfaceMesh
+    try:
+        Nrm = SurfaceMesh(X, F).vertex_normals
+    except ContactEditError as e:
+        raise ContactEditError(f"{mesh_obj.name}: {e}") from None
+    # the Armature modifier deforms the undeformed mesh data: X is the rest skin
+    W = _weights(mesh_obj, kin[0], len(V))
+    return Rig(*kin, np.array(arm_obj.matrix_world), X, Nrm, W, faces=F)
+
+
+def _kinematics(arm_obj, root, root_location, size):
+    """(names, parent, rest, order, loc0, rot0, scale0, dofs, lower, upper,
+    rest_theta) of an armature, parents first."""
     import bpy
     bpy.context.view_layer.update()          # fresh matrix_world after parenting/moves
     bones = list(arm_obj.data.bones)
@@ -189,7 +214,6 @@ def rig_from_blender(arm_obj, mesh_obj, root=None, root_location=True):
             raise ContactEditError(f"The armature has no bone named {root!r}")
         root_i = inv[index[root]]
     eul_order, loc0, rot0, scale0, dofs, lo, hi, th = [], [], [], [], [], [], [], []
-    size = _rest_size(mesh_obj)
     for b, pb in enumerate(pbs):
         o, rv = _euler_channels(pb)
         eul_order.append(o)
@@ -215,21 +239,7 @@ def rig_from_blender(arm_obj, mesh_obj, root=None, root_location=True):
             lo.append(min(l, rv[a]))
             hi.append(max(h, rv[a]))
             th.append(float(np.clip(0.0, lo[-1], hi[-1])))
-    # skin
-    me = mesh_obj.data
-    V, F = mesh_arrays(me)
-    Mw = np.array(mesh_obj.matrix_world)
-    X = V @ Mw[:3, :3].T + Mw[:3, 3]
-    from ..contact_edit.mesh import SurfaceMesh
-    try:
-        Nrm = SurfaceMesh(X, F).vertex_normals
-    except ContactEditError as e:
-        raise ContactEditError(f"{mesh_obj.name}: {e}") from None
-    W = _weights(mesh_obj, names, len(V))
-    # the Armature modifier evaluates at the rest pose + current pose; our X is
-    # the undeformed mesh, which is exactly what it deforms
-    return Rig(names, parent, rest, eul_order, loc0, rot0, scale0, dofs, lo, hi, th,
-               np.array(arm_obj.matrix_world), X, Nrm, W, faces=F)
+    return names, parent, rest, eul_order, loc0, rot0, scale0, dofs, lo, hi, th
 
 
 def _depth(bone):
@@ -290,3 +300,109 @@ def get_pose(arm_obj, rig):
         else:
             out[k] = _euler_channels(pb)[1][d.axis]
     return out
+
+
+# ---------------------------------------------------------------- rigid multi-part hands
+def voxel_union(bpy, meshes, voxel_size, smooth=0):
+    """Union of closed (V, F) parts by Blender's voxel remesh (OpenVDB),
+    optionally smoothed, triangulated: a manifold (V, F) in the parts' frame."""
+    if voxel_size <= 0:
+        raise ContactEditError("The voxel size must be positive")
+    Vs, Fs, off = [], [], 0
+    for V, F in meshes:
+        Vs.append(np.asarray(V, float))
+        Fs.append(np.asarray(F, np.int64) + off)
+        off += len(V)
+    me = mesh_from_arrays(bpy, "_ce_tmp", np.vstack(Vs), np.vstack(Fs))
+    ob = bpy.data.objects.new("_ce_tmp", me)
+    bpy.context.scene.collection.objects.link(ob)
+    try:
+        m = ob.modifiers.new("remesh", "REMESH")
+        m.mode, m.voxel_size, m.adaptivity = "VOXEL", voxel_size, 0.0
+        if smooth:
+            s = ob.modifiers.new("smooth", "SMOOTH")
+            s.iterations, s.factor = smooth, 0.5
+        ob.modifiers.new("tri", "TRIANGULATE")
+        ev = ob.evaluated_get(bpy.context.evaluated_depsgraph_get())
+        tmp = bpy.data.meshes.new_from_object(ev)
+        V, F = mesh_arrays(tmp)
+        bpy.data.meshes.remove(tmp)
+    finally:
+        bpy.data.objects.remove(ob)
+        bpy.data.meshes.remove(me)
+    if len(F) == 0:
+        raise ContactEditError("The voxel size is too large for these parts: nothing was left")
+    return V, F
+
+
+def _kinematic_rig(arm_obj, size):
+    """A Rig with the armature's kinematics and a one-vertex dummy skin."""
+    kin = _kinematics(arm_obj, None, True, size)
+    W = np.zeros((1, len(kin[0])))
+    W[0, 0] = 1.0
+    return kin, Rig(*kin, np.array(arm_obj.matrix_world), np.zeros((1, 3)), np.array([[0, 0, 1.0]]), W)
+
+
+def rigid_parts(arm_obj):
+    """Mesh children parented to bones: [(object, bone name)]."""
+    out = [(c, c.parent_bone) for c in arm_obj.children
+           if c.type == "MESH" and c.parent_type == "BONE" and c.parent_bone]
+    if not out:
+        raise ContactEditError(f"{arm_obj.name} has no mesh parts parented to its bones")
+    return out
+
+
+def _rest_parts(arm_obj, kin, rig):
+    """Part meshes in world space at the rest pose (the current pose undone)."""
+    from ..solvers.wrapper import Part
+    K, _ = rig.skin_matrices(get_pose(arm_obj, rig))
+    parts = []
+    for ob, bone in rigid_parts(arm_obj):
+        b = kin[0].index(bone)
+        V, F = world_arrays(ob, evaluated=True)
+        Kinv = np.linalg.inv(K[b])
+        parts.append(Part(V @ Kinv[:3, :3].T + Kinv[:3, 3], F, b))
+    return parts
+
+
+def make_wrapper(bpy, arm_obj, voxel_size, name=None, smooth=2):
+    """A manifold wrapper around the armature's rigid parts, at the rest pose,
+    skinned one-hot to the nearest part's bone (so it follows the pose in
+    the viewport); returns the new mesh object (a child of the armature)."""
+    _check_armature(arm_obj)
+    size = float(np.linalg.norm(np.array(arm_obj.dimensions))) or 1.0
+    kin, rig = _kinematic_rig(arm_obj, size)
+    parts = _rest_parts(arm_obj, kin, rig)
+    V, F = voxel_union(bpy, [(p.V, p.F) for p in parts], voxel_size, smooth)
+    from ..solvers.wrapper import bind_to_parts
+    bone, _, _, _ = bind_to_parts(V, parts)
+    # the wrapper object sits at the armature's frame
+    Ainv = np.linalg.inv(np.array(arm_obj.matrix_world))
+    me = mesh_from_arrays(bpy, name or f"{arm_obj.name}_wrapper", V @ Ainv[:3, :3].T + Ainv[:3, 3], F)
+    ob = bpy.data.objects.new(me.name, me)
+    for coll in arm_obj.users_collection:
+        coll.objects.link(ob)
+    ob.parent = arm_obj
+    for b in np.unique(bone):
+        g = ob.vertex_groups.new(name=kin[0][b])
+        g.add(np.flatnonzero(bone == b).tolist(), 1.0, "REPLACE")
+    mod = ob.modifiers.new("Armature", "ARMATURE")
+    mod.object = arm_obj
+    ob.display_type = "WIRE"
+    ob.hide_render = True
+    ob["contact_edit_wrapper"] = True
+    return ob
+
+
+def rig_from_rigid_parts(arm_obj, wrapper_obj):
+    """RigidPartsRig of an armature with bone-parented rigid parts and the
+    wrapper mesh that carries the patches (its undeformed data, world)."""
+    from ..solvers.wrapper import RigidPartsRig
+    _check_armature(arm_obj)
+    if wrapper_obj is None or wrapper_obj.type != "MESH":
+        raise ContactEditError("Choose the wrapper mesh of the rigid hand")
+    kin, rig = _kinematic_rig(arm_obj, _rest_size(wrapper_obj))
+    parts = _rest_parts(arm_obj, kin, rig)
+    V, F = mesh_arrays(wrapper_obj.data)
+    Mw = np.array(wrapper_obj.matrix_world)
+    return RigidPartsRig(*kin, np.array(arm_obj.matrix_world), V @ Mw[:3, :3].T + Mw[:3, 3], F, parts)

@@ -102,6 +102,13 @@ def _dof_set(rig, bones_csv):
     return rig.dof_index(names) if names else None
 
 
+def rig_of(arm, hand_obj):
+    """The numpy rig: skinned mesh, or a rigid-parts wrapper (make_wrapper)."""
+    if hand_obj.get("contact_edit_wrapper"):
+        return bridge.rig_from_rigid_parts(arm, hand_obj)
+    return bridge.rig_from_blender(arm, hand_obj)
+
+
 def prepare_solve(context, op):
     """Everything a solve needs, read from Blender once: (arm, rig, kwargs,
     original theta, prior kind)."""
@@ -113,7 +120,7 @@ def prepare_solve(context, op):
                   "length_unit", "prior", "insert_keyframe"):
             setattr(op, k, getattr(s, k))
     arm, hand_obj = _resolve(context, op.armature, op.hand)
-    rig = bridge.rig_from_blender(arm, hand_obj)
+    rig = rig_of(arm, hand_obj)
     hand_mesh = bridge.surface_mesh(hand_obj)
     obj, pairs = storage.read_pairs(hand_obj, hand_mesh=hand_mesh)
     hf, hb, q, m, w = gather(pairs, bridge.surface_mesh(obj))
@@ -296,7 +303,7 @@ class CONTACTEDIT_OT_contacts_from_pose(bpy.types.Operator):
             tgt = bpy.data.objects.get(self.target) if self.target else _settings(context).target
             if tgt is None or tgt.type != "MESH":
                 raise ContactEditError("Choose the object to pair with (a mesh)")
-            rig = bridge.rig_from_blender(arm, hand_obj)
+            rig = rig_of(arm, hand_obj)
             pairs = contacts_from_pose(rig, bridge.get_pose(arm, rig), bridge.surface_mesh(hand_obj),
                                        bridge.surface_mesh(tgt), self.distance, self.cutoff,
                                        self.min_points)
@@ -327,6 +334,33 @@ class CONTACTEDIT_OT_reset_prior(bpy.types.Operator):
         if LAST in arm:
             del arm[LAST]
         self.report({"INFO"}, f"{arm.name}: the next solve starts from the rest-pose prior")
+        return {"FINISHED"}
+
+
+class CONTACTEDIT_OT_make_wrapper(bpy.types.Operator):
+    """Wrap a rigid multi-part hand (meshes parented to bones) in one manifold mesh that carries the patches"""
+    bl_idname = "contact_edit.make_wrapper"
+    bl_label = "Make Wrapper"
+    bl_options = {"REGISTER", "UNDO"}
+
+    armature: StringProperty(name="Armature", description="Armature with bone-parented parts (empty: panel/active)")
+    voxel_size: FloatProperty(name="Voxel Size", default=0.002, min=1e-5, subtype="DISTANCE",
+                              description="Remesh resolution: smaller follows the parts closer")
+    smooth: IntProperty(name="Smoothing", default=2, min=0, max=20)
+
+    def execute(self, context):
+        try:
+            arm = bpy.data.objects.get(self.armature) if self.armature else (
+                _settings(context).rig or context.active_object)
+            if arm is None or arm.type != "ARMATURE":
+                raise ContactEditError("Choose the armature of the rigid hand")
+            ob = bridge.make_wrapper(bpy, arm, self.voxel_size, smooth=self.smooth)
+        except ContactEditError as e:
+            self.report({"ERROR"}, str(e))
+            return {"CANCELLED"}
+        _settings(context).rig, _settings(context).hand = arm, ob
+        self.report({"INFO"}, f"{ob.name}: {len(ob.data.polygons)} faces around "
+                              f"{len(bridge.rigid_parts(arm))} parts")
         return {"FINISHED"}
 
 
@@ -372,10 +406,11 @@ class CONTACTEDIT_PT_grasp(bpy.types.Panel):
         c.prop(s, "cutoff")
         op = box.operator(CONTACTEDIT_OT_contacts_from_pose.bl_idname, icon="SNAP_FACE")
         op.distance, op.cutoff = s.distance, s.cutoff
+        self.layout.operator(CONTACTEDIT_OT_make_wrapper.bl_idname, icon="MOD_REMESH")
 
 
 _classes = (ContactEditGraspSettings, CONTACTEDIT_OT_solve_grasp, CONTACTEDIT_OT_contacts_from_pose,
-            CONTACTEDIT_OT_reset_prior, CONTACTEDIT_PT_grasp)
+            CONTACTEDIT_OT_reset_prior, CONTACTEDIT_OT_make_wrapper, CONTACTEDIT_PT_grasp)
 _keymaps = []
 
 

@@ -278,3 +278,99 @@ def test_contacts_from_pose_then_resolve():
     with pytest.raises(RuntimeError, match="Fan"):
         bpy.ops.contact_edit.solve_grasp(armature="CE_HandRig", hand="CE_Hand")
     assert np.array_equal(bridge.get_pose(arm, rig), before)
+
+
+def build_gripper():
+    """A rigid two-finger gripper: a palm box on the root bone and a box on
+    each finger bone (bone-parented objects, no skin)."""
+    import mathutils
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    arm = bpy.data.objects.new("Gripper", bpy.data.armatures.new("Gripper"))
+    bpy.context.scene.collection.objects.link(arm)
+    arm.location = (0.05, 0.0, 0.02)
+    bpy.context.view_layer.objects.active = arm
+    bpy.ops.object.mode_set(mode="EDIT")
+    eb = arm.data.edit_bones
+    base = eb.new("base")
+    base.head, base.tail = (0, 0, 0), (0, 0.04, 0)
+    for name, x in (("left", -0.025), ("right", 0.025)):
+        e = eb.new(name)
+        e.head, e.tail = (x, 0.04, 0), (x, 0.09, 0)
+        e.parent = base
+    bpy.ops.object.mode_set(mode="OBJECT")
+    for pb in arm.pose.bones:
+        pb.rotation_mode = "XYZ"
+        if pb.name != "base":
+            pb.lock_rotation = (True, True, False)       # fingers close about Z
+            pb.lock_location = (True, True, True)
+    for name, size, loc in (("base", (0.07, 0.04, 0.02), (0, 0.02, 0)),
+                            ("left", (0.012, 0.05, 0.016), (-0.025, 0.065, 0)),
+                            ("right", (0.012, 0.05, 0.016), (0.025, 0.065, 0))):
+        bpy.ops.mesh.primitive_cube_add(size=1.0)
+        ob = bpy.context.active_object
+        ob.name = f"part_{name}"
+        ob.scale = size
+        ob.location = np.array(loc) + np.array(arm.location)
+        bpy.context.view_layer.update()
+        M = ob.matrix_world.copy()
+        ob.parent = arm
+        ob.parent_type = "BONE"
+        ob.parent_bone = name
+        bpy.context.view_layer.update()
+        ob.matrix_world = M
+    bpy.context.view_layer.update()
+    return arm
+
+
+def test_rigid_parts_wrapper_follows_the_parts_and_solves():
+    arm = build_gripper()
+    assert bpy.ops.contact_edit.make_wrapper(armature="Gripper", voxel_size=0.002) == {"FINISHED"}
+    wrapper = bpy.data.objects["Gripper_wrapper"]
+    wm = bridge.surface_mesh(wrapper)                  # manifold, oriented
+    assert len(np.unique(wm.components)) == 1 and (wm.opp >= 0).all()
+    rig = bridge.rig_from_rigid_parts(arm, wrapper)
+    assert rig.n_dofs == 3 + 3 + 2
+    assert rig.bind_distance.max() < 0.004             # wrapper hugs the parts
+    rng = np.random.default_rng(0)
+    f = rng.integers(0, wm.n_faces, 400)
+    b = rng.dirichlet([1, 1, 1], 400)
+    bnd = rig.binding(f, b)
+    parts = {p.name: p for p in arm.children if p.parent_type == "BONE"}
+    M0 = {n: np.array(p.matrix_world) for n, p in parts.items()}
+    th = rig.rest_theta.copy()
+    names = rig.dof_names()
+    th[names.index("left.rot.Z")], th[names.index("right.rot.Z")] = -0.4, 0.5
+    th[names.index("base.rot.X")], th[:3] = 0.3, (0.01, 0.02, -0.01)
+    bridge.set_pose(arm, rig, th)
+    bpy.context.view_layer.update()
+    P, _ = rig.skin(th, bnd)
+    bone = np.argmax(bnd.W, axis=1)
+    for name, p in parts.items():
+        sel = bone == rig.names.index(p.parent_bone)
+        T = np.array(p.matrix_world) @ np.linalg.inv(M0[name])
+        want = bnd.X[sel] @ T[:3, :3].T + T[:3, 3]
+        assert np.abs(P[sel] - want).max() < 1e-6, name
+    # the solver poses the rigid hand from wrapper contacts
+    q, n = rig.skin(th, bnd)
+    r = grasp.solve(rig, f, b, q, -n, theta0=rig.rest_theta, weights={"prior": 0.0})
+    assert np.abs(r.theta - th).max() < 1e-3
+    # and through the operator, with the pairs stored on the wrapper
+    from contact_edit_ext.contact_edit import AEPatch
+    from contact_edit_ext.contact_edit.pairing import ContactPair
+    # a pad on the inner side of the left finger, paired with a ball where it is at th
+    C = wm.positions(np.arange(wm.n_faces), np.full((wm.n_faces, 3), 1 / 3))
+    tip = np.array(arm.location) + np.array([-0.018, 0.075, 0.0])
+    near = np.flatnonzero(np.linalg.norm(C - tip, axis=1) < 0.006)
+    pf, pb = near, np.full((len(near), 3), 1 / 3)
+    pq, pn = rig.points(th, pf, pb)
+    bpy.ops.mesh.primitive_ico_sphere_add(subdivisions=4, radius=0.01,
+                                          location=tuple(pq.mean(axis=0) + 0.01 * pn.mean(axis=0)))
+    ball = bpy.context.active_object
+    cm = bridge.surface_mesh(ball)
+    cf, cb = cm.closest_points(pq)
+    sel = np.arange(len(near))
+    pair = ContactPair("pad", AEPatch.from_points(wm, pf, pb), AEPatch.from_points(cm, cf, cb), (sel, sel))
+    cube = ball
+    storage.write_pairs(wrapper, cube, [pair])
+    bridge.set_pose(arm, rig, rig.rest_theta)
+    assert bpy.ops.contact_edit.solve_grasp(armature="Gripper", hand=wrapper.name) == {"FINISHED"}
