@@ -70,6 +70,8 @@ class Binding:
     weights W (n, B); plus the sparse (point, bone) entries grouped by bone
     that the fast evaluation uses."""
 
+    DENSE_LIMIT = 400_000        # n x B entries
+
     def __init__(self, X, N, W):
         import scipy.sparse as sp
         self.X, self.N, self.W = (np.asarray(a, float) for a in (X, N, W))
@@ -81,7 +83,15 @@ class Binding:
         self.ends = np.append(self.starts[1:], len(self.rows))
         E = len(self.rows)
         self.S = sp.csr_matrix((self.w, (self.rows, np.arange(E))), shape=(len(self.X), E))
-        self.Xe, self.Ne = self.X[self.rows], self.N[self.rows]
+        # [X | N] per entry: one (E_b, 6) @ (6, 6) product poses both
+        self.XNe = np.hstack([self.X[self.rows], self.N[self.rows]])
+        # small bindings (contact points): weighted rest data as dense (n, 3B)
+        # matrices, so posing and the gradient are a handful of matrix products
+        n, B = self.W.shape
+        self.dense = n * B <= self.DENSE_LIMIT
+        if self.dense:
+            self.WX = (self.W[:, :, None] * self.X[:, None, :]).reshape(n, 3 * B)
+            self.WN = (self.W[:, :, None] * self.N[:, None, :]).reshape(n, 3 * B)
 
     def __len__(self):
         return len(self.X)
@@ -246,17 +256,43 @@ class Rig:
         return Y, R
 
     def _forward(self, theta, bnd, with_generators=False):
-        """Per-entry posed positions/normals (grouped by bone) and P, M."""
+        """(generators, skinning matrices K, per-entry posed [position |
+        normal] (E, 6) grouped by bone (None on the dense path), P, M)."""
         K, G = self.skin_matrices(theta, with_generators)
-        Ye = np.empty_like(bnd.Xe)
-        Re = np.empty_like(bnd.Ne)
+        if bnd.dense:
+            Ls = K[:, :3, :3].transpose(0, 2, 1).reshape(-1, 3)       # rows 3b..3b+2 = L_b^T
+            P = bnd.WX @ Ls + bnd.W @ K[:, :3, 3]
+            M = bnd.WN @ Ls
+            return G, K, None, P, M
+        YR = np.empty_like(bnd.XNe)
+        T = np.zeros((6, 6))
         for b, s0, s1 in zip(bnd.present, bnd.starts, bnd.ends):
-            L = K[b, :3, :3]
-            Ye[s0:s1] = bnd.Xe[s0:s1] @ L.T + K[b, :3, 3]
-            Re[s0:s1] = bnd.Ne[s0:s1] @ L.T
-        P = bnd.S @ Ye
-        M = bnd.S @ Re
-        return G, Ye, Re, P, M
+            LT = K[b, :3, :3].T
+            T[:3, :3] = LT
+            T[3:, 3:] = LT
+            np.matmul(bnd.XNe[s0:s1], T, out=YR[s0:s1])
+            YR[s0:s1, :3] += K[b, :3, 3]
+        PM = bnd.S @ YR
+        return G, K, YR, PM[:, :3], PM[:, 3:]
+
+    def _moments(self, bnd, K, YR, gP, gM):
+        """Per-bone Q_b = sum_n w_nb (gP_n Y_nb^T + gM_n R_nb^T) (B, 9) and
+        q_b = sum_n w_nb gP_n (B, 3)."""
+        B = len(self.names)
+        if bnd.dense:
+            L = K[:, :3, :3]
+            A = (gP.T @ bnd.WX + gM.T @ bnd.WN).reshape(3, B, 3).transpose(1, 0, 2)
+            q = bnd.W.T @ gP
+            Q = A @ L.transpose(0, 2, 1) + q[:, :, None] * K[:, None, :3, 3]
+            return Q.reshape(B, 9), q
+        gPM = bnd.w[:, None] * np.hstack([gP, gM])[bnd.rows]          # (E, 6)
+        Q = np.zeros((B, 3, 3))
+        for b, s0, s1 in zip(bnd.present, bnd.starts, bnd.ends):
+            Q6 = gPM[s0:s1].T @ YR[s0:s1]
+            Q[b] = Q6[:3, :3] + Q6[3:, 3:]
+        q = np.zeros((B, 3))
+        q[bnd.present] = np.add.reduceat(gPM[:, :3], bnd.starts, axis=0)
+        return Q.reshape(B, 9), q
 
     def skin(self, theta, binding=None):
         """Posed world positions and unit normals of bound points (default:
@@ -285,21 +321,13 @@ class Rig:
         ``loss_grad(P, U) -> (value, dL/dP (n,3), dL/dU (n,3))``; returns
         (value, dL/dtheta (D,)) from one forward pass and per-bone moments
         (about three skin evaluations, whatever the DOF count)."""
-        G, Ye, Re, P, M = self._forward(theta, bnd, with_generators=True)
+        G, K, YR, P, M = self._forward(theta, bnd, with_generators=True)
         nrm = np.linalg.norm(M, axis=1)
         U = M / nrm[:, None]
         value, gP, gU = loss_grad(P, U)
         # through the normalization: dL/dM = (I - U U^T) gU / |M|
         gM = (gU - U * (U * gU).sum(axis=1, keepdims=True)) / nrm[:, None]
-        w = bnd.w[:, None]
-        gPe, gMe = w * gP[bnd.rows], w * gM[bnd.rows]
-        B = len(self.names)
-        Q = np.zeros((B, 3, 3))
-        for b, s0, s1 in zip(bnd.present, bnd.starts, bnd.ends):
-            Q[b] = gPe[s0:s1].T @ Ye[s0:s1] + gMe[s0:s1].T @ Re[s0:s1]
-        Q = Q.reshape(B, 9)
-        q = np.zeros((B, 3))
-        q[bnd.present] = np.add.reduceat(gPe, bnd.starts, axis=0)
+        Q, q = self._moments(bnd, K, YR, gP, gM)
         C = self._C
         Z = (C.T @ Q).reshape(-1, 3, 3)
         z = C.T @ q

@@ -89,3 +89,34 @@ def test_grasp_solves_in_real_blender(version, chroot_zip, tmp_path):
     assert rep["contact_distance"]["mean"] < 0.003
     assert rep["penetration"]["max_depth"] < 0.005
     assert out["fk_parity"] < 1e-5
+
+
+@pytest.mark.parametrize("version", sorted(CHROOTS))
+def test_modal_solve_in_a_real_window(version, chroot_zip, tmp_path):
+    """Under Xvfb: Solve Grasp invoked in a window updates the pose live,
+    finishes with a report, and Esc (xdotool) cancels and restores the pose.
+    Saves out/screenshots/solve_modal_<version>.png (docs/images has copies)."""
+    if version not in present:
+        pytest.skip(f"no Blender {version} chroot at {CHROOTS[version][0]}")
+    root = CHROOTS[version][0]
+    env = dict(os.environ, BLENDER_USER_EXTENSIONS=str(tmp_path / "ext"),
+               BLENDER_USER_CONFIG=str(tmp_path / "config"))
+    r = _run(root, ["blender", "--command", "extension", "install-file", "--enable", "-r", "user_default",
+                    str(chroot_zip)], env)
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    state, shot = tmp_path / "state.json", tmp_path / "shot.png"
+    script = ROOT / "tests" / "blender" / "gui_solve.sh"
+    r = _run(root, [f'xvfb-run -a -s "-screen 0 1400x900x24" bash {script} {state} {shot}'], env, timeout=400)
+    assert state.exists(), r.stdout[-3000:] + r.stderr[-3000:]
+    s = json.loads(state.read_text())
+    assert s["phase"] == "done", (s.get("error"), s["phase"], r.stdout[-2000:])
+    assert s["invoke_live"] == ["RUNNING_MODAL"] and s["invoke_cancel"] == ["RUNNING_MODAL"]
+    live = [p for t, running, p in s["samples"] if running]
+    assert len({tuple(p) for p in live}) >= 3           # several distinct poses while solving
+    assert s["live_report"] in ("converged", "max_iter")
+    assert s["after_live"] != s["before_live"]
+    assert s["after_cancel"] == s["before_cancel"]      # Esc restored the pose
+    if shot.exists():
+        import shutil
+        (ROOT / "out" / "screenshots").mkdir(parents=True, exist_ok=True)
+        shutil.copy(shot, ROOT / "out" / "screenshots" / f"solve_modal_{version}.png")

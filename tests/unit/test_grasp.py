@@ -183,3 +183,19 @@ def test_binding_matches_dense_skinning(rig):
     assert np.allclose(np.linalg.norm(U, axis=1), 1.0)
     one = Binding(rig.X[:5], rig.N[:5], rig.W[:5])
     assert np.abs(rig.skin(th, one)[0] - P[:5]).max() < 1e-15
+
+
+def test_dense_and_sparse_bindings_agree(rig, monkeypatch):
+    """Small bindings use dense weighted matrices, large ones per-bone blocks."""
+    f, b = random_points(rig, 300)
+    th = np.random.default_rng(0).uniform(rig.lower, rig.upper) * 0.5
+
+    def loss(P, U):
+        return float((P ** 2).sum() + U[:, 0].sum()), 2 * P, np.tile([1.0, 0, 0], (len(U), 1))
+    dense = rig.binding(f, b)
+    monkeypatch.setattr(Binding, "DENSE_LIMIT", 0)
+    sparse = rig.binding(f, b)
+    assert dense.dense and not sparse.dense
+    (v1, g1), (v2, g2) = rig.skin_vjp(th, dense, loss), rig.skin_vjp(th, sparse, loss)
+    assert abs(v1 - v2) <= 1e-12 * abs(v1) and np.abs(g1 - g2).max() <= 1e-10 * np.abs(g1).max()
+    assert np.abs(rig.skin(th, dense)[0] - rig.skin(th, sparse)[0]).max() < 1e-14
