@@ -165,7 +165,9 @@ def rig_from_blender(arm_obj, mesh_obj, root=None, root_location=True):
     DOFs: every unlocked rotation axis of every pose bone (quaternion and
     axis-angle bones give three), plus the unlocked location of the root
     bone (``root``: a bone name; default the first parentless bone) when
-    ``root_location``.  Bounds: Limit Rotation constraints (LOCAL space) or
+    ``root_location``; ``root="object"`` makes the armature object's own
+    unlocked location/rotation the root DOFs instead (the skin must be
+    parented to it).  Bounds: Limit Rotation constraints (LOCAL space) or
     stored per-bone bounds; unbounded rotations get (-pi, pi) around their
     current value, locations +-2 rig sizes (skin bounding-box diagonal)
     around the current value.  ``rest_theta`` is Blender's rest pose (zero
@@ -173,11 +175,13 @@ def rig_from_blender(arm_obj, mesh_obj, root=None, root_location=True):
     :func:`get_pose`.  Bounds always contain the current pose.
     """
     _check_supported(arm_obj, mesh_obj)
-    kin = _kinematics(arm_obj, root, root_location, _rest_size(mesh_obj))
+    if root == "object" and mesh_obj.parent is not arm_obj:
+        raise ContactEditError(f"To move {arm_obj.name} itself, parent {mesh_obj.name} to it")
+    kin, arm_world, to_rest = _kinematics(arm_obj, root, root_location, _rest_size(mesh_obj))
     # skin
     me = mesh_obj.data
     V, F = mesh_arrays(me)
-    Mw = np.array(mesh_obj.matrix_world)
+    Mw = to_rest @ np.array(mesh_obj.matrix_world)
     X = V @ Mw[:3, :3].T + Mw[:3, 3]
     from ..contact_edit.mesh import SurfaceMesh
     try:
@@ -186,35 +190,50 @@ def rig_from_blender(arm_obj, mesh_obj, root=None, root_location=True):
         raise ContactEditError(f"{mesh_obj.name}: {e}") from None
     # the Armature modifier deforms the undeformed mesh data: X is the rest skin
     W = _weights(mesh_obj, kin[0], len(V))
-    return Rig(*kin, np.array(arm_obj.matrix_world), X, Nrm, W, faces=F)
+    return Rig(*kin, arm_world, X, Nrm, W, faces=F)
+
+
+OBJECT_ROOT = "__object__"       # the name of the armature object's own transform in a Rig
 
 
 def _kinematics(arm_obj, root, root_location, size):
-    """(names, parent, rest, order, loc0, rot0, scale0, dofs, lower, upper,
-    rest_theta) of an armature, parents first."""
+    """((names, parent, rest, order, loc0, rot0, scale0, dofs, lower, upper,
+    rest_theta), arm_world, to_rest) of an armature, parents first.
+
+    ``root="object"``: the armature object's own location/rotation become the
+    root DOFs (a virtual bone ``OBJECT_ROOT`` above every bone); ``arm_world``
+    is then the frame the object lives in, and ``to_rest`` maps current world
+    positions of the armature's children to that rig's rest frame."""
     import bpy
     bpy.context.view_layer.update()          # fresh matrix_world after parenting/moves
     bones = list(arm_obj.data.bones)
     names = [b.name for b in bones]
     index = {n: i for i, n in enumerate(names)}
     parent = [index[b.parent.name] if b.parent else -1 for b in bones]
-    order = sorted(range(len(bones)), key=lambda i: _depth(bones[i]))
-    # re-order so parents come first (Blender's list usually is already)
-    perm = order
+    perm = sorted(range(len(bones)), key=lambda i: _depth(bones[i]))   # parents first
     inv = {old: new for new, old in enumerate(perm)}
     names = [names[i] for i in perm]
     parent = [inv[parent[i]] if parent[i] >= 0 else -1 for i in perm]
-    rest = np.array([np.array(bones[i].matrix_local) for i in perm])
-    pbs = [arm_obj.pose.bones[n] for n in names]
-    if root is None:
-        roots = [i for i, p in enumerate(parent) if p < 0]
-        root_i = roots[0]
+    rest = [np.array(bones[i].matrix_local) for i in perm]
+    owners = [arm_obj.pose.bones[n] for n in names]
+    M_arm = np.array(arm_obj.matrix_world)
+    arm_world, to_rest = M_arm, np.eye(4)
+    if root == "object":
+        names = [OBJECT_ROOT] + names
+        parent = [-1] + [p + 1 if p >= 0 else 0 for p in parent]
+        rest = [np.eye(4)] + rest
+        owners = [arm_obj] + owners
+        arm_world = M_arm @ np.linalg.inv(np.array(arm_obj.matrix_basis))
+        to_rest = arm_world @ np.linalg.inv(M_arm)
+        root_i = 0
+    elif root is None:
+        root_i = [i for i, p in enumerate(parent) if p < 0][0]
     else:
         if root not in index:
-            raise ContactEditError(f"The armature has no bone named {root!r}")
+            raise ContactEditError(f"The armature has no bone named {root!r}; use a bone or 'object'")
         root_i = inv[index[root]]
     eul_order, loc0, rot0, scale0, dofs, lo, hi, th = [], [], [], [], [], [], [], []
-    for b, pb in enumerate(pbs):
+    for b, pb in enumerate(owners):
         o, rv = _euler_channels(pb)
         eul_order.append(o)
         loc0.append(np.array(pb.location))
@@ -223,23 +242,24 @@ def _kinematics(arm_obj, root, root_location, size):
         if b == root_i and root_location:
             for a in range(3):
                 if not pb.lock_location[a]:
-                    dofs.append(Dof(b, "loc", a, f"{pb.name}.loc.{AXES[a]}"))
+                    dofs.append(Dof(b, "loc", a, f"{names[b]}.loc.{AXES[a]}"))
                     lo.append(min(loc0[-1][a], 0.0) - 2.0 * size)
                     hi.append(max(loc0[-1][a], 0.0) + 2.0 * size)
                     th.append(0.0)
-        lim = _limits(pb)
+        lim = _limits(pb) if b or root != "object" else {}
         four = pb.rotation_mode in {"QUATERNION", "AXIS_ANGLE"}
         for a in range(3):
             locked = (all(pb.lock_rotation) and (not four or pb.lock_rotation_w)) if four \
                 else pb.lock_rotation[a]
             if locked:
                 continue
-            dofs.append(Dof(b, "rot", a, f"{pb.name}.rot.{AXES[a]}"))
+            dofs.append(Dof(b, "rot", a, f"{names[b]}.rot.{AXES[a]}"))
             l, h = lim.get(a, (min(rv[a], 0.0) - np.pi, max(rv[a], 0.0) + np.pi))
             lo.append(min(l, rv[a]))
             hi.append(max(h, rv[a]))
             th.append(float(np.clip(0.0, lo[-1], hi[-1])))
-    return names, parent, rest, eul_order, loc0, rot0, scale0, dofs, lo, hi, th
+    kin = (names, parent, np.array(rest), eul_order, loc0, rot0, scale0, dofs, lo, hi, th)
+    return kin, arm_world, to_rest
 
 
 def _depth(bone):
@@ -271,13 +291,17 @@ def _weights(mesh_obj, names, n):
     return W
 
 
+def _owner(arm_obj, name):
+    return arm_obj if name == OBJECT_ROOT else arm_obj.pose.bones[name]
+
+
 def set_pose(arm_obj, rig, theta):
     """Write theta to the pose bones (locations, Euler angles; quaternion and
     axis-angle bones converted from their XYZ Euler DOFs)."""
     import mathutils
     loc, rot, _ = rig.channels(rig.check_theta(theta))
     for b, name in enumerate(rig.names):
-        pb = arm_obj.pose.bones[name]
+        pb = _owner(arm_obj, name)
         pb.location = loc[b]
         if pb.rotation_mode in EULER:
             pb.rotation_euler = rot[b]
@@ -294,7 +318,7 @@ def get_pose(arm_obj, rig):
     """Current theta of the pose bones (the inverse of :func:`set_pose`)."""
     out = np.empty(rig.n_dofs)
     for k, d in enumerate(rig.dofs):
-        pb = arm_obj.pose.bones[rig.names[d.bone]]
+        pb = _owner(arm_obj, rig.names[d.bone])
         if d.kind == "loc":
             out[k] = pb.location[d.axis]
         else:
@@ -337,10 +361,10 @@ def voxel_union(bpy, meshes, voxel_size, smooth=0):
 
 def _kinematic_rig(arm_obj, size):
     """A Rig with the armature's kinematics and a one-vertex dummy skin."""
-    kin = _kinematics(arm_obj, None, True, size)
+    kin, arm_world, _ = _kinematics(arm_obj, None, True, size)
     W = np.zeros((1, len(kin[0])))
     W[0, 0] = 1.0
-    return kin, Rig(*kin, np.array(arm_obj.matrix_world), np.zeros((1, 3)), np.array([[0, 0, 1.0]]), W)
+    return kin, Rig(*kin, arm_world, np.zeros((1, 3)), np.array([[0, 0, 1.0]]), W)
 
 
 def rigid_parts(arm_obj):

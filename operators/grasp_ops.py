@@ -102,11 +102,12 @@ def _dof_set(rig, bones_csv):
     return rig.dof_index(names) if names else None
 
 
-def rig_of(arm, hand_obj):
-    """The numpy rig: skinned mesh, or a rigid-parts wrapper (make_wrapper)."""
+def rig_of(arm, hand_obj, root=""):
+    """The numpy rig: skinned mesh, or a rigid-parts wrapper (make_wrapper).
+    ``root``: '' = first root bone, 'object' = the armature object, or a bone."""
     if hand_obj.get("contact_edit_wrapper"):
         return bridge.rig_from_rigid_parts(arm, hand_obj)
-    return bridge.rig_from_blender(arm, hand_obj)
+    return bridge.rig_from_blender(arm, hand_obj, root=root or None)
 
 
 def prepare_solve(context, op):
@@ -120,7 +121,7 @@ def prepare_solve(context, op):
                   "length_unit", "prior", "insert_keyframe"):
             setattr(op, k, getattr(s, k))
     arm, hand_obj = _resolve(context, op.armature, op.hand)
-    rig = rig_of(arm, hand_obj)
+    rig = rig_of(arm, hand_obj, op.root)
     hand_mesh = bridge.surface_mesh(hand_obj)
     obj, pairs = storage.read_pairs(hand_obj, hand_mesh=hand_mesh)
     hf, hb, q, m, w = gather(pairs, bridge.surface_mesh(obj))
@@ -182,7 +183,7 @@ def _report(rig, result, obj):
 def key_pose(arm, rig, frame):
     bones = {rig.names[d.bone] for d in rig.dofs}
     for name in bones:
-        pb = arm.pose.bones[name]
+        pb = bridge._owner(arm, name)
         path = {"QUATERNION": "rotation_quaternion", "AXIS_ANGLE": "rotation_axis_angle"}.get(
             pb.rotation_mode, "rotation_euler")
         pb.keyframe_insert(path, frame=frame)
@@ -205,6 +206,8 @@ class CONTACTEDIT_OT_solve_grasp(bpy.types.Operator):
     weight_prior: FloatProperty(name="Prior Weight", default=10.0, min=0.0)
     length_unit: FloatProperty(name="Length Unit", default=0.01, min=1e-6)
     prior: EnumProperty(name="Prior", items=PRIOR_ITEMS, default="AUTO")
+    root: StringProperty(name="Root", description="Bone that carries the root location ('' = first "
+                                                  "root bone), or 'object' to move the armature object")
     locked_bones: StringProperty(name="Locked Bones",
                                  description="Comma-separated bones kept as they are (staged solves)")
     only_bones: StringProperty(name="Only Bones",

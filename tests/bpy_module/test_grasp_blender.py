@@ -152,6 +152,32 @@ def test_fk_parity_randomized_rig(seed):
         assert np.abs(rig.pose(th)[0] - evaluated_world(me_obj)).max() < 1e-5
 
 
+def test_armature_object_as_root():
+    """root='object': the armature object's own transform is the root; a
+    pose bone's stored bounds (contact_edit_limits) are honoured."""
+    arm, me_obj = build_random_rig(4)
+    arm.pose.bones["b1"]["contact_edit_limits"] = [-0.5, 0.25, 0, 0, -0.75, 0.5]
+    arm.pose.bones[0].lock_location = (True, True, True)
+    rig = bridge.rig_from_blender(arm, me_obj, root="object")
+    names = rig.dof_names()
+    assert names[:6] == [f"__object__.loc.{a}" for a in "XYZ"] + [f"__object__.rot.{a}" for a in "XYZ"]
+    assert not any(n.startswith("b0.loc") for n in names)
+    k = names.index("b1.rot.X")
+    assert (rig.lower[k], rig.upper[k]) == (-0.5, 0.25)
+    rng = np.random.default_rng(7)
+    for _ in range(3):
+        th = rig.rest_theta + rng.uniform(-0.4, 0.4, rig.n_dofs)
+        th[:3] = np.array(arm.location) + rng.uniform(-0.2, 0.2, 3)
+        th[3:6] = np.array(arm.rotation_euler) + rng.uniform(-0.5, 0.5, 3)
+        th = np.clip(th, rig.lower, rig.upper)
+        bridge.set_pose(arm, rig, th)
+        assert np.abs(np.array(arm.location) - th[:3]).max() < 1e-6
+        assert np.abs(rig.pose(th)[0] - evaluated_world(me_obj)).max() < 1e-5
+    me_obj.parent = None
+    with pytest.raises(ContactEditError, match="parent"):
+        bridge.rig_from_blender(arm, me_obj, root="object")
+
+
 def test_unsupported_setups_are_named():
     arm, me_obj = build_random_rig(3)
     me_obj.modifiers["Armature"].use_deform_preserve_volume = True
