@@ -66,6 +66,21 @@ class ContactEditGraspSettings(bpy.types.PropertyGroup):
                           description="Contacts from Pose: drop pairs farther than this")
 
 
+def reports_errors(execute):
+    """Operator execute() wrapper: a ContactEditError becomes an ERROR report
+    and CANCELLED (the operator raised before changing anything)."""
+    import functools
+
+    @functools.wraps(execute)
+    def run(self, context):
+        try:
+            return execute(self, context)
+        except ContactEditError as e:
+            self.report({"ERROR"}, str(e))
+            return {"CANCELLED"}
+    return run
+
+
 def _settings(context):
     return context.scene.contact_edit_grasp
 
@@ -220,15 +235,11 @@ class CONTACTEDIT_OT_solve_grasp(bpy.types.Operator):
     _session = None
     _timer = None
 
+    @reports_errors
     def execute(self, context):
         from ..solvers import grasp
-        try:
-            arm, rig, kw, _, which, obj = prepare_solve(context, self)
-            result = grasp.solve(**kw)
-            finish_solve(context, self, arm, rig, result, which, obj)
-        except ContactEditError as e:
-            self.report({"ERROR"}, str(e))
-            return {"CANCELLED"}
+        arm, rig, kw, _, which, obj = prepare_solve(context, self)
+        finish_solve(context, self, arm, rig, grasp.solve(**kw), which, obj)
         return {"FINISHED"}
 
     def invoke(self, context, event):
@@ -299,21 +310,17 @@ class CONTACTEDIT_OT_contacts_from_pose(bpy.types.Operator):
     cutoff: FloatProperty(name="Cutoff", default=0.01, min=0.0, subtype="DISTANCE")
     min_points: IntProperty(name="Min Points", default=12, min=2)
 
+    @reports_errors
     def execute(self, context):
         from ..solvers.contacts import contacts_from_pose
-        try:
-            arm, hand_obj = _resolve(context, self.armature, self.hand)
-            tgt = bpy.data.objects.get(self.target) if self.target else _settings(context).target
-            if tgt is None or tgt.type != "MESH":
-                raise ContactEditError("Choose the object to pair with (a mesh)")
-            rig = rig_of(arm, hand_obj)
-            pairs = contacts_from_pose(rig, bridge.get_pose(arm, rig), bridge.surface_mesh(hand_obj),
-                                       bridge.surface_mesh(tgt), self.distance, self.cutoff,
-                                       self.min_points)
-            storage.write_pairs(hand_obj, tgt, pairs)
-        except ContactEditError as e:
-            self.report({"ERROR"}, str(e))
-            return {"CANCELLED"}
+        arm, hand_obj = _resolve(context, self.armature, self.hand)
+        tgt = bpy.data.objects.get(self.target) if self.target else _settings(context).target
+        if tgt is None or tgt.type != "MESH":
+            raise ContactEditError("Choose the object to pair with (a mesh)")
+        rig = rig_of(arm, hand_obj)
+        pairs = contacts_from_pose(rig, bridge.get_pose(arm, rig), bridge.surface_mesh(hand_obj),
+                                   bridge.surface_mesh(tgt), self.distance, self.cutoff, self.min_points)
+        storage.write_pairs(hand_obj, tgt, pairs)
         n = sum(len(p.pairing[0]) for p in pairs)
         self.report({"INFO"}, f"{len(pairs)} paired patches ({n} points): "
                               + ", ".join(p.name for p in pairs))
@@ -328,12 +335,9 @@ class CONTACTEDIT_OT_reset_prior(bpy.types.Operator):
 
     armature: StringProperty(name="Armature")
 
+    @reports_errors
     def execute(self, context):
-        try:
-            arm, _ = _resolve(context, self.armature, "")
-        except ContactEditError as e:
-            self.report({"ERROR"}, str(e))
-            return {"CANCELLED"}
+        arm, _ = _resolve(context, self.armature, "")
         if LAST in arm:
             del arm[LAST]
         self.report({"INFO"}, f"{arm.name}: the next solve starts from the rest-pose prior")
@@ -351,16 +355,13 @@ class CONTACTEDIT_OT_make_wrapper(bpy.types.Operator):
                               description="Remesh resolution: smaller follows the parts closer")
     smooth: IntProperty(name="Smoothing", default=2, min=0, max=20)
 
+    @reports_errors
     def execute(self, context):
-        try:
-            arm = bpy.data.objects.get(self.armature) if self.armature else (
-                _settings(context).rig or context.active_object)
-            if arm is None or arm.type != "ARMATURE":
-                raise ContactEditError("Choose the armature of the rigid hand")
-            ob = bridge.make_wrapper(bpy, arm, self.voxel_size, smooth=self.smooth)
-        except ContactEditError as e:
-            self.report({"ERROR"}, str(e))
-            return {"CANCELLED"}
+        arm = bpy.data.objects.get(self.armature) if self.armature else (
+            _settings(context).rig or context.active_object)
+        if arm is None or arm.type != "ARMATURE":
+            raise ContactEditError("Choose the armature of the rigid hand")
+        ob = bridge.make_wrapper(bpy, arm, self.voxel_size, smooth=self.smooth)
         _settings(context).rig, _settings(context).hand = arm, ob
         self.report({"INFO"}, f"{ob.name}: {len(ob.data.polygons)} faces around "
                               f"{len(bridge.rigid_parts(arm))} parts")

@@ -39,22 +39,32 @@ def _run(root, args, env, timeout=600):
     return subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=timeout)
 
 
-@pytest.mark.parametrize("version", sorted(CHROOTS))
-def test_installed_extension_transfers_in_real_blender(version, chroot_zip, tmp_path):
+def _install(version, zip_path, tmp_path):
+    """Install + enable the zip in a fresh user config of that Blender: (root, env)."""
     if version not in present:
         pytest.skip(f"no Blender {version} chroot at {CHROOTS[version][0]}")
     root = CHROOTS[version][0]
-    zip_path = chroot_zip
     env = dict(os.environ, BLENDER_USER_EXTENSIONS=str(tmp_path / "ext"),
                BLENDER_USER_CONFIG=str(tmp_path / "config"))
     r = _run(root, ["blender", "--command", "extension", "install-file", "--enable", "-r", "user_default",
                     str(zip_path)], env)
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    return root, env
+
+
+def _background(root, env, script):
+    """Run a tests/blender script in --background and parse its RESULT line."""
     r = _run(root, ["blender", "--background", "--factory-startup", "--python",
-                    str(ROOT / "tests" / "blender" / "core_in_blender.py")], env)
+                    str(ROOT / "tests" / "blender" / script)], env)
     lines = [l for l in r.stdout.splitlines() if l.startswith("RESULT ")]
     assert lines, r.stdout[-3000:] + r.stderr[-3000:]
-    out = json.loads(lines[-1][7:])
+    return json.loads(lines[-1][7:])
+
+
+@pytest.mark.parametrize("version", sorted(CHROOTS))
+def test_installed_extension_transfers_in_real_blender(version, chroot_zip, tmp_path):
+    root, env = _install(version, chroot_zip, tmp_path)
+    out = _background(root, env, "core_in_blender.py")
     assert out["blender"].startswith(version)
     assert out["panel_registered"] and out["panel_unregistered"]
     assert out["transferred"] == 300
@@ -67,19 +77,8 @@ def test_grasp_solves_in_real_blender(version, chroot_zip, tmp_path):
     """The default scene built by assets/build.py inside Blender, the default
     contacts paired with the mug, and contact_edit.solve_grasp run as a batch
     job; FK parity against Blender's own armature deform."""
-    if version not in present:
-        pytest.skip(f"no Blender {version} chroot at {CHROOTS[version][0]}")
-    root = CHROOTS[version][0]
-    env = dict(os.environ, BLENDER_USER_EXTENSIONS=str(tmp_path / "ext"),
-               BLENDER_USER_CONFIG=str(tmp_path / "config"))
-    r = _run(root, ["blender", "--command", "extension", "install-file", "--enable", "-r", "user_default",
-                    str(chroot_zip)], env)
-    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
-    r = _run(root, ["blender", "--background", "--factory-startup", "--python",
-                    str(ROOT / "tests" / "blender" / "grasp_in_blender.py")], env)
-    lines = [l for l in r.stdout.splitlines() if l.startswith("RESULT ")]
-    assert lines, r.stdout[-3000:] + r.stderr[-3000:]
-    out = json.loads(lines[-1][7:])
+    root, env = _install(version, chroot_zip, tmp_path)
+    out = _background(root, env, "grasp_in_blender.py")
     assert out["blender"].startswith(version)
     assert "/ext/.local/" in out["nlopt"]                      # the bundled wheel
     assert out["scene"]["CE_Hand"]["genus"] == 0 and out["scene"]["CE_Mug"]["genus"] == 1
@@ -96,14 +95,7 @@ def test_modal_solve_in_a_real_window(version, chroot_zip, tmp_path):
     """Under Xvfb: Solve Grasp invoked in a window updates the pose live,
     finishes with a report, and Esc (xdotool) cancels and restores the pose.
     Saves out/screenshots/solve_modal_<version>.png (docs/images has copies)."""
-    if version not in present:
-        pytest.skip(f"no Blender {version} chroot at {CHROOTS[version][0]}")
-    root = CHROOTS[version][0]
-    env = dict(os.environ, BLENDER_USER_EXTENSIONS=str(tmp_path / "ext"),
-               BLENDER_USER_CONFIG=str(tmp_path / "config"))
-    r = _run(root, ["blender", "--command", "extension", "install-file", "--enable", "-r", "user_default",
-                    str(chroot_zip)], env)
-    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    root, env = _install(version, chroot_zip, tmp_path)
     state, shot = tmp_path / "state.json", tmp_path / "shot.png"
     script = ROOT / "tests" / "blender" / "gui_solve.sh"
     r = _run(root, [f'xvfb-run -a -s "-screen 0 1400x900x24" bash {script} {state} {shot}'], env, timeout=400)
