@@ -166,7 +166,7 @@ def prepare_solve(context, op):
     return arm, rig, kwargs, current, which, obj
 
 
-def finish_solve(context, op, arm, rig, result, which, obj):
+def finish_solve(context, op, arm, rig, result, which, obj, kw):
     bridge.set_pose(arm, rig, result.theta)
     arm[LAST] = [float(v) for v in result.theta]
     if op.insert_keyframe:
@@ -178,14 +178,15 @@ def finish_solve(context, op, arm, rig, result, which, obj):
                         f"objective {t['total']:.4g} (distance {t['distance']:.4g}, normal {t['normal']:.4g}, "
                         f"prior {t['prior']:.4g}); contact distance mean {d['mean']:.4g}, max {d['max']:.4g}; "
                         f"prior: {which}")
-    rep = _report(rig, result, obj)
+    rep = _report(rig, result, obj, kw["target_xyz"], kw["target_normals"])
     rep["prior"] = which
     arm["contact_edit_report"] = json.dumps(rep)
 
 
-def _report(rig, result, obj):
+def _report(rig, result, obj, q, m):
     from ..solvers import quality
     rep = result.summary()
+    rep["ferrari_canny"] = quality.grasp_quality(q, m)
     try:
         mesh = bridge.surface_mesh(obj)
         V, _ = rig.pose(result.theta)
@@ -239,7 +240,7 @@ class CONTACTEDIT_OT_solve_grasp(bpy.types.Operator):
     def execute(self, context):
         from ..solvers import grasp
         arm, rig, kw, _, which, obj = prepare_solve(context, self)
-        finish_solve(context, self, arm, rig, grasp.solve(**kw), which, obj)
+        finish_solve(context, self, arm, rig, grasp.solve(**kw), which, obj, kw)
         return {"FINISHED"}
 
     def invoke(self, context, event):
@@ -293,7 +294,7 @@ class CONTACTEDIT_OT_solve_grasp(bpy.types.Operator):
             bridge.set_pose(arm, rig, original)
             self.report({"ERROR"}, str(self._session.error))
             return {"CANCELLED"}
-        finish_solve(context, self, arm, rig, self._session.result, which, obj)
+        finish_solve(context, self, arm, rig, self._session.result, which, obj, self._prep[2])
         return {"FINISHED"}
 
 

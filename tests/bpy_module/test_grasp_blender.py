@@ -242,6 +242,7 @@ def test_solve_grasp_operator_batch_prior_keyframe_and_reload(tmp_path):
     assert rep["status"] == "converged"
     assert rep["contact_distance"]["mean"] < 0.004
     assert rep["penetration"]["max_depth"] < 0.005
+    assert rep["ferrari_canny"] > 0.05              # the wrap is in force closure
     rig = bridge.rig_from_blender(arm, hand)
     theta = bridge.get_pose(arm, rig)
     assert np.abs(theta - np.array(arm["contact_edit_last_solution"])).max() < 1e-6
