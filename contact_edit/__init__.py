@@ -1,12 +1,17 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""ContactEdit core (no bpy): surfaces, geodesics and contact models."""
+"""ContactEdit core (no bpy): surfaces, geodesics and the three contact models."""
 from .errors import ContactEditError
 from .mesh import SurfaceMesh
+from .pointcloud import PointCloud
 from .axis import Axis
 from .ae import AEPatch
+from .spe import SPEPatch, SPEGroup
+from .boundary import BoundaryPatch, BoundaryTrack
 from .group import PatchGroup
+from .models import OPERATIONS, convert, group
 from .geodesics import trace, shortest_path, log_map, transport, shoot
 from . import tangent
 
-__all__ = ["ContactEditError", "SurfaceMesh", "Axis", "AEPatch", "PatchGroup",
-           "trace", "shortest_path", "log_map", "transport", "shoot", "tangent"]
+__all__ = ["ContactEditError", "SurfaceMesh", "PointCloud", "Axis", "AEPatch", "SPEPatch",
+           "SPEGroup", "BoundaryPatch", "BoundaryTrack", "PatchGroup", "OPERATIONS", "convert",
+           "group", "trace", "shortest_path", "log_map", "transport", "shoot", "tangent"]

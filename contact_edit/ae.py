@@ -16,6 +16,7 @@ from .axis import Axis
 from .errors import ContactEditError
 from .geodesics import shoot, shortest_path, trace, _vhm_guess
 from .local import LocalSurface
+from .models import ContactModel
 
 SCHEMA_VERSION = 1
 MODEL = "AE"
@@ -67,8 +68,13 @@ def axis_through(mesh, points):
     return Axis.from_polyline(mesh, np.vstack(polys), np.concatenate(segs), joints=joints)
 
 
-class AEPatch:
+class AEPatch(ContactModel):
     """An Axis-Embedded contact patch on a :class:`SurfaceMesh`."""
+    MODEL = MODEL
+
+    @property
+    def surface(self):
+        return self.mesh
 
     def __init__(self, mesh, axis, point_axis, point_r, point_theta, name="Patch"):
         self.mesh = mesh

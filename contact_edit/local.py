@@ -64,6 +64,18 @@ class LocalSurface:
         self.F = np.ascontiguousarray(self.local_vertex[mesh.F[self.faces]])
         self._vhm = self._heat = self._flip = self._frames = None
 
+    def vertex_points(self):
+        """Surface points (global faces inside the region, one-hot bary) of
+        every local vertex, in local-vertex order."""
+        n = len(self.vertices)
+        lf = np.empty(n, np.int64)
+        corner = np.empty(n, np.int64)
+        lf[self.F.reshape(-1)] = np.repeat(np.arange(len(self.F)), 3)
+        corner[self.F.reshape(-1)] = np.tile(np.arange(3), len(self.F))
+        bary = np.zeros((n, 3))
+        bary[np.arange(n), corner] = 1.0
+        return self.faces[lf], bary
+
     def contains_faces(self, faces):
         return self.local_face[np.asarray(faces, np.int64)] >= 0
 

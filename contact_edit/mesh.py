@@ -246,6 +246,18 @@ class SurfaceMesh:
         bary = np.clip(self.barycentric(faces, C), 0.0, None)
         return faces, bary / bary.sum(axis=1, keepdims=True)
 
+    def vertex_points(self, vertices):
+        """Surface points (faces, one-hot bary) exactly at the given vertices."""
+        vertices = np.asarray(vertices, np.int64).reshape(-1)
+        if len(vertices) and (vertices.min() < 0 or vertices.max() >= self.n_vertices):
+            raise ContactEditError("Vertex index out of range")
+        offs, vf = self.vertex_faces
+        f = vf[offs[vertices]]
+        corner = np.argmax(self.F[f] == vertices[:, None], axis=1)
+        bary = np.zeros((len(vertices), 3))
+        bary[np.arange(len(vertices)), corner] = 1.0
+        return f, bary
+
     def nearest_vertices(self, faces, bary):
         """Index of the face corner with the largest barycentric weight."""
         faces = np.asarray(faces, np.int64)

@@ -251,11 +251,41 @@ def signed_angle(mesh, faces_a, bary, dirs_a, faces_b, dirs_b):
 def project_direction(mesh, faces, bary, vec):
     """Project 3D vectors onto the tangent planes at points; return a traceable
     (faces', bary', dirs') triple (the chart picks the face it points into)."""
-    faces = np.asarray(faces, np.int64)
-    N = mesh.face_normals[faces]
+    faces = np.asarray(faces, np.int64).copy()
+    bary = np.asarray(bary, float).copy()
     t = np.asarray(vec, float)
+    kind, elem = classify(bary)
+    # at a vertex, express the vector in the fan face whose corner wedge contains it
+    for i in np.flatnonzero(kind == 2):
+        v = int(mesh.F[faces[i], elem[i]])
+        f, c = _wedge_face(mesh, v, t[i])
+        faces[i] = f
+        bary[i] = 0.0
+        bary[i, c] = 1.0
+    N = mesh.face_normals[faces]
     t = _unit(t - np.einsum("ij,ij->i", t, N)[:, None] * N)
     return chart_direction(mesh, faces, bary, chart_angle(mesh, faces, bary, t))
+
+
+def _wedge_face(mesh, v, vec):
+    """(face, corner) of the face around vertex v whose corner wedge holds
+    the direction ``vec`` (after projection into that face's plane); the
+    best-aligned wedge when none holds it exactly."""
+    offs, vf = mesh.vertex_faces
+    best, best_score = None, -np.inf
+    for f in vf[offs[v]:offs[v + 1]]:
+        c = int(np.flatnonzero(mesh.F[f] == v)[0])
+        n = mesh.face_normals[f]
+        t = vec - (vec @ n) * n
+        e1 = mesh.V[mesh.F[f, (c + 1) % 3]] - mesh.V[v]
+        e2 = mesh.V[mesh.F[f, (c + 2) % 3]] - mesh.V[v]
+        s1, s2 = np.cross(e1, t) @ n, np.cross(t, e2) @ n
+        if s1 >= 0 and s2 >= 0:
+            return int(f), c
+        score = min(s1 / np.linalg.norm(e1), s2 / np.linalg.norm(e2)) / max(np.linalg.norm(t), 1e-300)
+        if score > best_score:
+            best, best_score = (int(f), c), score
+    return best
 
 
 def face_angle(mesh, faces, dirs):

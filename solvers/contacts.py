@@ -12,20 +12,6 @@ from ..contact_edit.errors import ContactEditError
 from ..contact_edit.pairing import ContactPair, inside, pair_by_rays
 
 
-def vertex_points(mesh, vertices):
-    """Surface points (faces, bary) exactly at mesh vertices."""
-    vertices = np.asarray(vertices, np.int64)
-    corner = np.full(mesh.n_vertices, -1, np.int64)
-    face_of = np.full(mesh.n_vertices, -1, np.int64)
-    F = mesh.F
-    for c in range(3):
-        face_of[F[:, c]] = np.arange(len(F))
-        corner[F[:, c]] = c
-    bary = np.zeros((len(vertices), 3))
-    bary[np.arange(len(vertices)), corner[vertices]] = 1.0
-    return face_of[vertices], bary
-
-
 def contacts_from_pose(rig, theta, hand_mesh, object_mesh, distance=0.005, cutoff=0.01,
                        min_points=12):
     """Paired patches where the posed hand is within ``distance`` of the object.
@@ -53,7 +39,7 @@ def contacts_from_pose(rig, theta, hand_mesh, object_mesh, distance=0.005, cutof
         sel = np.flatnonzero(bones == b)
         if len(sel) < min_points:
             continue
-        hf, hb = vertex_points(hand_mesh, verts[sel])
+        hf, hb = hand_mesh.vertex_points(verts[sel])
         name = rig.names[b]
         try:
             hp = AEPatch.from_points(hand_mesh, hf, hb, name=name)

@@ -1,0 +1,95 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Point clouds as surfaces for the SPE model (thesis 4.3, Fig. 4.7).
+
+A surface point on a :class:`PointCloud` is a point index.  Logmaps and
+vector transport come from potpourri3d's point-cloud heat solver (Sharp &
+Crane 2020), run on a local sub-cloud (a KD-tree ball) so large clouds never
+factor a global system.  Units: the cloud's.
+"""
+import hashlib
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from .errors import ContactEditError
+
+
+class PointCloud:
+    """Points P (n, 3) sampling a surface; ``spacing`` = median distance to
+    the nearest neighbour (the cloud's "h")."""
+
+    def __init__(self, P):
+        P = np.asarray(P, dtype=np.float64)
+        if P.ndim != 2 or P.shape[1] != 3:
+            raise ContactEditError("A point cloud needs an (n, 3) array of positions")
+        if len(P) < 8:
+            raise ContactEditError("A point cloud needs at least 8 points")
+        if not np.isfinite(P).all():
+            bad = int(np.flatnonzero(~np.isfinite(P).all(axis=1))[0])
+            raise ContactEditError(f"Point {bad} of the cloud has NaN or infinite coordinates")
+        self.P = P
+        self.P.flags.writeable = False
+        self.tree = cKDTree(P)
+        d, _ = self.tree.query(P, k=2)
+        if (d[:, 1] <= 0).any():
+            dup = int(np.flatnonzero(d[:, 1] <= 0)[0])
+            raise ContactEditError(f"Point {dup} of the cloud is duplicated; remove duplicates first")
+        self.spacing = float(np.median(d[:, 1]))
+        self._solvers = {}
+
+    @classmethod
+    def from_mesh(cls, V, F=None):
+        """The vertices of a (possibly non-manifold, disconnected) mesh as a
+        cloud: SPE works on scans that SurfaceMesh refuses (Fig. 4.7 a).
+        Duplicate vertices are merged."""
+        V = np.asarray(V, float)
+        _, first = np.unique(np.round(V, 12), axis=0, return_index=True)
+        return cls(V[np.sort(first)])
+
+    @property
+    def n_points(self):
+        return len(self.P)
+
+    @property
+    def fingerprint(self):
+        h = hashlib.sha1(np.ascontiguousarray(np.round(self.P, 9)).tobytes()).hexdigest()[:16]
+        return f"cloud-{self.n_points}-{h}"
+
+    def check_points(self, indices):
+        idx = np.asarray(indices, np.int64).reshape(-1)
+        if len(idx) and (idx.min() < 0 or idx.max() >= self.n_points):
+            raise ContactEditError(f"Point index out of range (the cloud has {self.n_points} points)")
+        return idx
+
+    def positions(self, indices):
+        return self.P[self.check_points(indices)]
+
+    def local(self, center, radius):
+        """(indices, PointCloudHeatSolver) of the sub-cloud within ``radius``
+        of point ``center`` (cached)."""
+        key = (int(center), round(float(radius) / self.spacing, 1))
+        hit = self._solvers.get(key)
+        if hit is None:
+            import potpourri3d as pp3d
+            idx = np.asarray(self.tree.query_ball_point(self.P[int(center)], float(radius)), np.int64)
+            idx.sort()
+            if len(idx) < 8:
+                raise ContactEditError("Too few cloud points around the patch origin")
+            hit = (idx, pp3d.PointCloudHeatSolver(np.ascontiguousarray(self.P[idx])))
+            if len(self._solvers) > 8:
+                self._solvers.clear()
+            self._solvers[key] = hit
+        return hit
+
+    def normals(self, indices, radius=None):
+        """Unit normals (PCA of the neighbourhood, unoriented) at points."""
+        idx = self.check_points(indices)
+        _, nb = self.tree.query(self.P[idx], k=min(12, self.n_points))
+        out = np.empty((len(idx), 3))
+        for i, ring in enumerate(np.atleast_2d(nb)):
+            Q = self.P[ring] - self.P[ring].mean(axis=0)
+            out[i] = np.linalg.svd(Q, full_matrices=False)[2][-1]
+        return out
+
+    def __repr__(self):
+        return f"PointCloud({self.n_points} points, spacing {self.spacing:.3g})"
