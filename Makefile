@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 PYTHONS ?= 311 313
 
-.PHONY: demo test test-blender build bench assets clean
+.PHONY: demo test test-blender build bench assets pictures clean
 
 $(STAMP): requirements-dev.txt requirements-ext.txt
 	@command -v $(PYTHON) >/dev/null || { echo "Python 3.11 is required (bpy 5.0.1 is built for it): install python3.11 or run 'make PYTHON=/path/to/python3.11 ...'"; exit 1; }
@@ -30,6 +30,10 @@ build: $(STAMP)
 bench: $(STAMP)
 	$(PY) bench/core.py --write docs/benchmarks.md
 	$(PY) bench/grasp.py --write docs/benchmarks.md
+	$(PY) bench/models.py --write docs/benchmarks.md
+
+pictures: $(STAMP)
+	$(PY) scripts/render_models.py
 
 assets: $(STAMP)
 	$(PY) assets/build.py

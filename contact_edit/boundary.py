@@ -182,20 +182,27 @@ class BoundaryPatch(ContactModel):
         b = b[np.r_[True, b[1:] != b[:-1]]]
         if len(b) > 1 and b[0] == b[-1]:
             b = b[:-1]
-        g = mesh.edge_graph
+        # one local subgraph around the stored points: each Dijkstra stays small
+        gaps = np.linalg.norm(mesh.V[b] - mesh.V[np.roll(b, -1)], axis=1)
+        lim = 3.0 * float(gaps.max(initial=0.0)) + 10.0 * mesh.mean_edge_length
+        near = np.isfinite(dijkstra(mesh.edge_graph, directed=False, indices=b, min_only=True, limit=lim))
+        sub = np.flatnonzero(near)
+        pos = np.full(mesh.n_vertices, -1, np.int64)
+        pos[sub] = np.arange(len(sub))
+        g = mesh.edge_graph[sub][:, sub]
         dense = []
         for u, v in zip(b, np.roll(b, -1)):
             if u == v:
                 continue
-            _, pred = dijkstra(g, directed=False, indices=int(u), return_predecessors=True,
+            _, pred = dijkstra(g, directed=False, indices=int(pos[u]), return_predecessors=True,
                                limit=_limit(mesh, u, v))
-            path = [int(v)]
-            while path[-1] != u:
+            path = [int(pos[v])]
+            while path[-1] != pos[u]:
                 p = pred[path[-1]]
                 if p < 0:
                     raise ContactEditError("Two boundary points are not connected over the surface")
                 path.append(int(p))
-            dense.extend(path[::-1][:-1])
+            dense.extend(sub[np.array(path[::-1][:-1], np.int64)].tolist())
         return np.array(dense, np.int64)
 
     def region_vertices(self):

@@ -26,15 +26,6 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 SCENE = ROOT / "assets" / "default_scene.blend"
 
 
-def dots(P, N, radius):
-    """One mesh of small octahedra at points P (for rendering patch points)."""
-    base = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1.0]]) * radius
-    tri = np.array([[0, 2, 4], [2, 1, 4], [1, 3, 4], [3, 0, 4], [2, 0, 5], [1, 2, 5], [3, 1, 5], [0, 3, 5]])
-    V = (P[:, None, :] + 0.5 * radius * N[:, None, :] + base[None]).reshape(-1, 3)
-    F = (tri[None] + 6 * np.arange(len(P))[:, None, None]).reshape(-1, 3)
-    return V, F
-
-
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="out")
@@ -48,6 +39,7 @@ def main(argv=None):
     sys.path.insert(0, str(ROOT))
     sys.path.insert(0, str(ROOT / "scripts"))
     from extpath import load_extension
+    from render_util import add_mesh, dots, render, stage
     load_extension()
     import bpy
     from contact_edit_ext.contact_edit.pairing import gather
@@ -101,33 +93,20 @@ def main(argv=None):
     arm["contact_edit_last_solution"] = list(map(float, theta))
 
     # pair points for the picture
-    col = bpy.context.scene.collection
     Ph, Nh = rig.points(theta, hf, hb)
     for nm, (P, N, color) in {"CE_PairsHand": (Ph, Nh, (1.0, 0.2, 0.1)),
                               "CE_PairsMug": (q, m, (0.1, 0.9, 0.3))}.items():
-        V, F = dots(P, N, 0.0007)
-        me = bridge.mesh_from_arrays(bpy, nm, V, F, smooth=False)
-        mat = bpy.data.materials.new(nm)
-        mat.use_nodes = True
-        mat.node_tree.nodes["Principled BSDF"].inputs["Base Color"].default_value = (*color, 1)
-        me.materials.append(mat)
-        col.objects.link(bpy.data.objects.new(nm, me))
+        add_mesh(bpy, nm, *dots(P, N, 0.0007), color, smooth=False)
     for ob in bpy.data.objects:
         if ob.type == "MESH" and ob.name.startswith("CE_") and ob.name not in (
                 "CE_Hand", "CE_Mug", "CE_PairsHand", "CE_PairsMug"):
             ob.hide_render = True
-    _camera(bpy, np.array(mug_obj.location) + np.array([0.0, 0.0, 0.05]))
+    stage(bpy, np.array(mug_obj.location) + np.array([0.0, 0.0, 0.05]), (0.25, 0.05, 0.15))
     blend = (out / "demo.blend").resolve()
     bpy.ops.wm.save_as_mainfile(filepath=str(blend))
     if not args.no_render:
-        sc = bpy.context.scene
-        sc.render.engine = "CYCLES"
-        sc.cycles.device = "CPU"
-        sc.cycles.samples = args.samples
-        sc.render.resolution_x, sc.render.resolution_y = 640, 480
-        sc.render.filepath = str((out / "demo.png").resolve())
         t0 = time.perf_counter()
-        bpy.ops.render.render(write_still=True)
+        render(bpy, (out / "demo.png").resolve(), samples=args.samples)
         t["render_s"] = time.perf_counter() - t0
 
     # 5: reload and check what was stored
@@ -162,29 +141,6 @@ def main(argv=None):
 def _brief(r):
     return {"status": r.status, "evaluations": r.evaluations, "time_s": round(r.time, 4),
             "objective": {k: float(f"{v:.6g}") for k, v in r.objective.items()}}
-
-
-def _camera(bpy, target):
-    import mathutils
-    sc = bpy.context.scene
-    cam = bpy.data.objects.new("Camera", bpy.data.cameras.new("Camera"))
-    sc.collection.objects.link(cam)
-    cam.location = tuple(target + np.array([0.25, 0.05, 0.15]))
-    d = mathutils.Vector(target.tolist()) - cam.location
-    cam.rotation_euler = d.to_track_quat("-Z", "Y").to_euler()
-    cam.data.lens = 50
-    cam.data.clip_start = 0.005
-    sc.camera = cam
-    sun = bpy.data.objects.new("Sun", bpy.data.lights.new("Sun", "SUN"))
-    sun.data.energy = 3.5
-    sun.rotation_euler = (0.7, 0.2, -0.6)
-    sc.collection.objects.link(sun)
-    world = bpy.data.worlds.new("World")
-    world.use_nodes = True
-    bg = world.node_tree.nodes["Background"]
-    bg.inputs["Color"].default_value = (0.85, 0.85, 0.87, 1)
-    bg.inputs["Strength"].default_value = 0.7
-    sc.world = world
 
 
 if __name__ == "__main__":
