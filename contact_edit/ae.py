@@ -16,7 +16,7 @@ from .axis import Axis
 from .errors import ContactEditError
 from .geodesics import shoot, shortest_path, trace, _vhm_guess
 from .local import LocalSurface
-from .models import ContactModel
+from .models import ContactModel, check_dict
 
 SCHEMA_VERSION = 1
 MODEL = "AE"
@@ -294,15 +294,7 @@ class AEPatch(ContactModel):
     def from_dict(cls, d, mesh):
         """Rebuild a patch from :meth:`to_dict` output on the same topology."""
         try:
-            if d.get("model") != MODEL:
-                raise ContactEditError(f"Not an AE patch (model {d.get('model')!r})")
-            if int(d.get("schema", 0)) > SCHEMA_VERSION:
-                raise ContactEditError(
-                    f"Patch was saved by a newer ContactEdit (schema {d['schema']}); please update")
-            if d["mesh"] != mesh.fingerprint:
-                raise ContactEditError(
-                    f"Patch '{d.get('name', '?')}' was made on a different mesh topology "
-                    f"({d['mesh']}, this mesh is {mesh.fingerprint}): re-project or transfer it")
+            check_dict(d, MODEL, SCHEMA_VERSION, mesh)
             p = d["points"]
             patch = cls(mesh, Axis.from_dict(d["axis"], mesh), p["axis_index"], p["r"], p["theta"],
                         d.get("name", "Patch"))

@@ -24,7 +24,7 @@ from scipy.sparse.csgraph import breadth_first_order, connected_components, dijk
 
 from . import tangent
 from .errors import ContactEditError
-from .models import ContactModel
+from .models import ContactModel, check_dict
 
 SCHEMA_VERSION = 1
 MODEL = "Boundary"
@@ -365,13 +365,7 @@ class BoundaryPatch(ContactModel):
 
     @classmethod
     def from_dict(cls, d, mesh):
-        if d.get("model") != MODEL:
-            raise ContactEditError(f"Not a Boundary patch (model {d.get('model')!r})")
-        if d.get("schema", 0) > SCHEMA_VERSION:
-            raise ContactEditError("This patch was saved by a newer ContactEdit; update the add-on")
-        if d["mesh"] != mesh.fingerprint:
-            raise ContactEditError(f"Patch {d.get('name', '')!r} was made on another mesh "
-                                   f"({d['mesh']}, this mesh is {mesh.fingerprint}): re-project it")
+        check_dict(d, MODEL, SCHEMA_VERSION, mesh)
         return cls(mesh, d["faces"], d["bary"], (d["root"][0], np.asarray(d["root"][1], float)),
                    d.get("name", "Patch"), d.get("step", 1))
 

@@ -53,6 +53,20 @@ class ContactModel:
         return cls.MODEL in OPERATIONS[op][1]
 
 
+def check_dict(d, model, schema, surface, key="mesh"):
+    """Validate a saved patch dict's header: model, schema version and the
+    fingerprint of the surface it was made on."""
+    if d.get("model") != model:
+        raise ContactEditError(f"Not {'an' if model[0] in 'AS' else 'a'} {model} patch "
+                               f"(model {d.get('model')!r})")
+    if int(d.get("schema", 0)) > schema:
+        raise ContactEditError(f"Patch was saved by a newer ContactEdit (schema {d['schema']}); please update")
+    if d[key] != surface.fingerprint:
+        raise ContactEditError(
+            f"Patch '{d.get('name', '?')}' was made on a different mesh topology "
+            f"({d[key]}, this one is {surface.fingerprint}): re-project or transfer it")
+
+
 def group(patches, **kwargs):
     """Hierarchical composition of patches of one model (SPE or AE)."""
     from .ae import AEPatch

@@ -23,7 +23,7 @@ from scipy.spatial import cKDTree
 
 from . import tangent
 from .errors import ContactEditError
-from .models import ContactModel
+from .models import ContactModel, check_dict
 from .pointcloud import PointCloud
 
 SCHEMA_VERSION = 1
@@ -31,7 +31,25 @@ MODEL = "SPE"
 
 
 # ---------------------------------------------------------------- domains
-class _MeshDomain:
+class _Domain:
+    """What the SPE model needs of a surface (subclasses: mesh, cloud)."""
+
+    def project(self, p, vec):
+        """Tangent unit vector at p from a 3D vector."""
+        n = self.normal(p)
+        v = np.asarray(vec, float) - (np.asarray(vec, float) @ n) * n
+        nv = np.linalg.norm(v)
+        if nv < 1e-300:
+            raise ContactEditError("The reference direction is perpendicular to the surface")
+        return v / nv
+
+    def rotate(self, p, ref, angle):
+        n = self.normal(p)
+        c, s = np.cos(angle), np.sin(angle)
+        return c * ref + s * np.cross(n, ref)
+
+
+class _MeshDomain(_Domain):
     """SPE operations on a SurfaceMesh; a point is (face, bary)."""
 
     def __init__(self, mesh):
@@ -48,25 +66,12 @@ class _MeshDomain:
     def normal(self, p):
         return self.s.face_normals[p[0]]
 
-    def project(self, p, vec):
-        """Tangent unit vector at p (in its face plane) from a 3D vector."""
-        n = self.normal(p)
-        v = np.asarray(vec, float) - (np.asarray(vec, float) @ n) * n
-        nv = np.linalg.norm(v)
-        if nv < 1e-300:
-            raise ContactEditError("The reference direction is perpendicular to the surface")
-        return v / nv
-
     def direction_toward(self, p, q):
         """Initial direction of the geodesic p -> q (3D tangent at p)."""
         from .geodesics import shortest_path
         path = shortest_path(self.s, p, q)
-        f0, b0, d0 = path.start_dir
-        return self._in_face(p, f0, d0)
-
-    def _in_face(self, p, f, d):
-        # the traceable direction may live in a neighbouring face: unfold by projection
-        return self.project(p, d)
+        # the traceable direction may live in a neighbouring face: project it
+        return self.project(p, path.start_dir[2])
 
     def _src(self, origin, ref):
         """(faces, bary, dirs) (1,) of the origin with a traceable reference."""
@@ -113,11 +118,6 @@ class _MeshDomain:
                                  4 * self.h)
         return _vhm_guess(self.s, local, v, f_, b_, d_, faces, bary)
 
-    def rotate(self, p, ref, angle):
-        n = self.normal(p)
-        c, s = np.cos(angle), np.sin(angle)
-        return c * ref + s * np.cross(n, ref)
-
     def transport(self, src, ref, dst):
         from .geodesics import transport
         f, b, d = transport(self.s, src, ref, dst)
@@ -143,12 +143,8 @@ class _MeshDomain:
     def output(self, verts):
         return self.s.vertex_points(verts)
 
-    def neighbours(self, points, k):
-        P = self.s.positions(*points)
-        return P
 
-
-class _CloudDomain:
+class _CloudDomain(_Domain):
     """SPE operations on a PointCloud; a point is an index."""
 
     def __init__(self, cloud):
@@ -169,14 +165,6 @@ class _CloudDomain:
 
     def normal(self, p):
         return self._frame(p)[5]
-
-    def project(self, p, vec):
-        n = self.normal(p)
-        v = np.asarray(vec, float) - (np.asarray(vec, float) @ n) * n
-        nv = np.linalg.norm(v)
-        if nv < 1e-300:
-            raise ContactEditError("The reference direction is perpendicular to the surface")
-        return v / nv
 
     def direction_toward(self, p, q):
         # the chord projected into the tangent plane: on a cloud this is more
@@ -203,11 +191,6 @@ class _CloudDomain:
             raise ContactEditError("Internal: contact point outside the origin's neighbourhood")
         c = C[pos]
         return np.hypot(c[:, 0], c[:, 1]), np.arctan2(c[:, 1], c[:, 0])
-
-    def rotate(self, p, ref, angle):
-        n = self.normal(p)
-        c, s = np.cos(angle), np.sin(angle)
-        return c * ref + s * np.cross(n, ref)
 
     def transport(self, src, ref, dst):
         d = np.linalg.norm(self.s.P[dst] - self.s.P[src])
@@ -417,13 +400,7 @@ class SPEPatch(ContactModel):
 
     @classmethod
     def from_dict(cls, dd, surface):
-        if dd.get("model") != MODEL:
-            raise ContactEditError(f"Not an SPE patch (model {dd.get('model')!r})")
-        if dd.get("schema", 0) > SCHEMA_VERSION:
-            raise ContactEditError("This patch was saved by a newer ContactEdit; update the add-on")
-        if dd["surface"] != surface.fingerprint:
-            raise ContactEditError(f"Patch {dd.get('name', '')!r} was made on another surface "
-                                   f"({dd['surface']}, this one is {surface.fingerprint})")
+        check_dict(dd, MODEL, SCHEMA_VERSION, surface, key="surface")
         d = _domain(surface)
         crossing = np.zeros(len(dd["r"]), bool)
         crossing[np.asarray(dd.get("crossing", []), np.int64)] = True

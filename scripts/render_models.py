@@ -85,27 +85,10 @@ def spe_picture(bpy, core, out, samples):
 
 def ae_picture(bpy, core, out, samples):
     from render_util import add_mesh, dots, render, stage
-    from surfaces import cylinder
+    from surfaces import tentacle_case
     reset(bpy)
-    R1, R2 = 0.5, 0.65
-    src = core.SurfaceMesh(*cylinder(R1, 3.0, 96))
-    tgt = core.SurfaceMesh(*cylinder(R2, 3.0, 120))
-    rng = np.random.default_rng(0)
-    L, ang, n = 1.2 * 2 * np.pi * R1, 0.35, 1500
-    s, w = rng.uniform(0, L, n), rng.uniform(-0.06, 0.06, n)
-    u, z = s * np.cos(ang) - w * np.sin(ang), s * np.sin(ang) + w * np.cos(ang) - 0.5
-
-    def on(R, u, z):
-        return np.column_stack([R * np.cos(u / R), R * np.sin(u / R), z])
-
-    def pt(mesh, xyz):
-        f, b = mesh.closest_points([xyz])
-        return int(f[0]), b[0]
-    f, b = src.closest_points(on(R1, u, z))
-    axis = [pt(src, on(R1, np.array([t * np.cos(ang)]), np.array([t * np.sin(ang) - 0.5]))[0])
-            for t in np.linspace(0, L, 7)]
-    start = pt(tgt, on(R2, np.array([0.0]), np.array([-0.5]))[0])
-    toward = pt(tgt, on(R2, np.array([0.1 * np.cos(ang)]), np.array([0.1 * np.sin(ang) - 0.5]))[0])
+    c = tentacle_case()
+    src, tgt, (f, b), axis, start, toward = (c[k] for k in ("src", "tgt", "points", "axis", "start", "toward"))
     ae = core.AEPatch.from_points(src, f, b, axis=axis).transfer(tgt, start, toward, mirror=False)
     sp = core.SPEPatch.from_points(src, f, b, origin=axis[0], toward=axis[1]).transfer(tgt, start, toward,
                                                                                        mirror=False)

@@ -121,3 +121,30 @@ def random_points(mesh, center, radius, n, seed=0, metric=None):
     b = rng.dirichlet([1, 1, 1], n)
     keep = np.linalg.norm(mesh.positions(f, b) - center, axis=1) < radius
     return f[keep], b[keep]
+
+
+def tentacle_case(R1=0.5, R2=0.65, turns=1.2, pitch_angle=0.35, n=1500, seed=0):
+    """Fig. 4.8/4.10: a helical strip on a radius-R1 cylinder and its
+    isometric image on a radius-R2 one.  Returns a dict: src/tgt SurfaceMesh,
+    (faces, bary) of the strip, 7 axis points along it, transfer start and
+    toward points on tgt, and the expected target positions."""
+    from contact_edit_ext.contact_edit import SurfaceMesh
+    src = SurfaceMesh(*cylinder(R1, 3.0, 96))
+    tgt = SurfaceMesh(*cylinder(R2, 3.0, 120))
+    rng = np.random.default_rng(seed)
+    L, ang = turns * 2 * np.pi * R1, pitch_angle
+    s, w = rng.uniform(0, L, n), rng.uniform(-0.06, 0.06, n)
+    u, z = s * np.cos(ang) - w * np.sin(ang), s * np.sin(ang) + w * np.cos(ang) - 0.5
+
+    def on(R, u, z):
+        return np.column_stack([R * np.cos(u / R), R * np.sin(u / R), z])
+
+    def pt(mesh, xyz):
+        f, b = mesh.closest_points([xyz])
+        return int(f[0]), b[0]
+    axis = [pt(src, on(R1, np.array([t * np.cos(ang)]), np.array([t * np.sin(ang) - 0.5]))[0])
+            for t in np.linspace(0, L, 7)]
+    return dict(src=src, tgt=tgt, points=src.closest_points(on(R1, u, z)), axis=axis,
+                start=pt(tgt, on(R2, np.array([0.0]), np.array([-0.5]))[0]),
+                toward=pt(tgt, on(R2, np.array([0.1 * np.cos(ang)]), np.array([0.1 * np.sin(ang) - 0.5]))[0]),
+                want=on(R2, u, z))

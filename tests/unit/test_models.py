@@ -8,7 +8,7 @@ from contact_edit_ext.contact_edit import (AEPatch, BoundaryPatch, BoundaryTrack
                                            OPERATIONS, PatchGroup, PointCloud, SPEGroup, SPEPatch,
                                            SurfaceMesh, convert, group)
 from contact_edit_ext.contact_edit.boundary import boundary_loop
-from surfaces import cylinder, grid, icosphere
+from surfaces import cylinder, grid, icosphere, tentacle_case
 
 
 def wrap(a):
@@ -327,23 +327,10 @@ def test_non_manifold_scan_spe_works_ae_refuses():
 def test_tentacle_around_a_pole_ae_holds_spe_folds_over():
     """Fig. 4.8 / 4.10: a helical strip winding 1.2 times around a cylinder,
     transferred onto a thicker one; the isometric answer is known."""
-    R1, R2 = 0.5, 0.65
-    src = SurfaceMesh(*cylinder(R1, 3.0, 96))
-    tgt = SurfaceMesh(*cylinder(R2, 3.0, 120))
+    c = tentacle_case()
+    src, tgt, (f, b), axis = c["src"], c["tgt"], c["points"], c["axis"]
+    start, toward, want = c["start"], c["toward"], c["want"]
     h = src.mean_edge_length
-    rng = np.random.default_rng(0)
-    L, ang, n = 1.2 * 2 * np.pi * R1, 0.35, 1500
-    s, w = rng.uniform(0, L, n), rng.uniform(-0.06, 0.06, n)
-    u, z = s * np.cos(ang) - w * np.sin(ang), s * np.sin(ang) + w * np.cos(ang) - 0.5
-
-    def on(R, u, z):
-        return np.column_stack([R * np.cos(u / R), R * np.sin(u / R), z])
-    f, b = src.closest_points(on(R1, u, z))
-    axis = [point(src, on(R1, np.array([t * np.cos(ang)]), np.array([t * np.sin(ang) - 0.5]))[0])
-            for t in np.linspace(0, L, 7)]
-    start = point(tgt, on(R2, np.array([0.0]), np.array([-0.5]))[0])
-    toward = point(tgt, on(R2, np.array([0.1 * np.cos(ang)]), np.array([0.1 * np.sin(ang) - 0.5]))[0])
-    want = on(R2, u, z)
     ae = AEPatch.from_points(src, f, b, axis=axis).transfer(tgt, start, toward, mirror=False)
     e_ae = np.linalg.norm(tgt.positions(*ae.reconstruct()) - want, axis=1)
     sp = SPEPatch.from_points(src, f, b, origin=axis[0], toward=axis[1]).transfer(tgt, start, toward,
