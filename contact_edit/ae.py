@@ -44,10 +44,23 @@ def default_axis_points(mesh, faces, bary, local=None):
 
 
 def _patch_region(mesh, faces, bary, margin=4.0):
-    """Local region covering the patch with a margin of ``margin`` h."""
+    """Local region covering the patch with a margin of ``margin`` h; the
+    patch must be one island (its points within reach of each other)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
     nv = np.unique(mesh.nearest_vertices(faces, bary))
     # every patch vertex seeds the region; the margin keeps the VHM off its border
-    return LocalSurface(mesh, nv, margin * mesh.mean_edge_length)
+    local = LocalSurface(mesh, nv, margin * mesh.mean_edge_length)
+    F = local.F
+    e = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
+    n = len(local.vertices)
+    k, _ = connected_components(coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n)),
+                                directed=False)
+    if k > 1:
+        raise ContactEditError(
+            "The patch has separate islands (for example two fingertips): make one patch per "
+            "island and group them")
+    return local
 
 
 def axis_through(mesh, points):

@@ -319,7 +319,7 @@ class GeodesicPath:
     error: float            # miss distance at the end (mesh units)
 
 
-def shortest_path(mesh, a, b):
+def shortest_path(mesh, a, b, tol=0.05):
     """Shortest geodesic between surface points a=(face, bary) and b.
 
     A flip geodesic between the nearest vertices (on a local submesh, potpourri3d)
@@ -369,11 +369,11 @@ def shortest_path(mesh, a, b):
         r0 = float(np.linalg.norm(aim))
     sf, sb, sd = tangent.project_direction(mesh, fa, ba, aim[None])
     r, th, err = shoot(mesh, sf, sb, sd, fb, bb, np.array([r0]), np.array([0.0]))
-    if err[0] > 0.05 * h:
+    if err[0] > tol * h:
         r2, th2, err2 = shoot(mesh, sf, sb, sd, fb, bb)    # retry from the chord
         if err2[0] < err[0]:
             r, th, err = r2, th2, err2
-    if err[0] > 0.05 * h:
+    if err[0] > tol * h:
         raise ContactEditError(
             f"Could not trace a geodesic between the points (missed by {err[0] / h:.2f} edge lengths)")
     f0, b0, d0 = tangent.rotate(mesh, sf, sb, sd, th)
@@ -386,8 +386,42 @@ def shortest_path(mesh, a, b):
 def transport(mesh, src, direction, dst):
     """Parallel-transport a tangent direction from surface point src to dst
     along the shortest geodesic.  ``src``/``dst`` are (face, bary); returns
-    (face, bary, dir) at dst with dir traceable (in the face it points into)."""
-    path = shortest_path(mesh, src, dst)
+    (face, bary, dir) at dst with dir traceable (in the face it points into).
+    A long path that one shot cannot hit (e.g. from one finger to the next)
+    is split at waypoints of the edge-flip geodesic and transported leg by leg."""
+    try:
+        return _transport_leg(mesh, src, direction, dst)
+    except ContactEditError:
+        pts = _waypoints(mesh, src, dst)
+    f, b, d = src[0], np.asarray(src[1], float), np.asarray(direction, float)
+    for w in pts[1:]:
+        f, b, d = _transport_leg(mesh, (f, b), d, w, tol=0.5)   # a leg may end a hair off
+    return f, b, d
+
+
+def _waypoints(mesh, a, b, legs=10):
+    """Surface points along the edge-flip geodesic a -> b (a and b included)."""
+    from .local import LocalSurface
+    fa, ba = mesh.check_points([a[0]], [a[1]])
+    fb, bb = mesh.check_points([b[0]], [b[1]])
+    va, vb = mesh.nearest_vertices(fa, ba)[0], mesh.nearest_vertices(fb, bb)[0]
+    d = dijkstra(mesh.edge_graph, directed=False, indices=[va], limit=np.inf)[0]
+    db = dijkstra(mesh.edge_graph, directed=False, indices=[vb], limit=np.inf)[0]
+    D = float(d[vb])
+    if not np.isfinite(D):
+        raise ContactEditError("No path over the surface connects the two points")
+    h = mesh.mean_edge_length
+    seeds = np.flatnonzero(d + db <= 1.3 * D + 6 * h)
+    poly = LocalSurface(mesh, seeds, 2 * h).flip_path(va, vb)
+    cum = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(poly, axis=0), axis=1))])
+    ts = np.linspace(0, cum[-1], legs + 1)[1:-1]
+    idx = np.searchsorted(cum, ts)
+    wf, wb = mesh.closest_points(poly[np.clip(idx, 0, len(poly) - 1)])
+    return [(int(fa[0]), ba[0])] + [(int(x), y) for x, y in zip(wf, wb)] + [(int(fb[0]), bb[0])]
+
+
+def _transport_leg(mesh, src, direction, dst, tol=0.05):
+    path = shortest_path(mesh, src, dst, tol=tol)
     f0, b0, d0 = path.start_dir
     sf = np.array([src[0]])
     sb = np.asarray(src[1], float).reshape(1, 3)

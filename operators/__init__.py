@@ -1,17 +1,30 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Everything that imports bpy: panels, operators, preferences."""
+"""Everything that imports bpy: storage, operators, gizmos, drawing, panels."""
 import bpy
+from bpy.app.handlers import persistent
 
-from . import grasp_ops, panel
+from . import draw, gizmos, grasp_ops, panel, patch_ops, patches, props
 
-_modules = (panel, grasp_ops)
+_modules = (props, panel, grasp_ops, patch_ops, draw, gizmos)
+
+
+@persistent
+def _drop_caches(*_args):
+    """Numpy caches of Blender data are rebuilt after undo and file loads."""
+    patches.clear_cache()
+    draw._axis_cache.clear()
 
 
 def register():
     for m in _modules:
         m.register()
+    for h in (bpy.app.handlers.load_post, bpy.app.handlers.undo_post, bpy.app.handlers.redo_post):
+        h.append(_drop_caches)
 
 
 def unregister():
+    for h in (bpy.app.handlers.load_post, bpy.app.handlers.undo_post, bpy.app.handlers.redo_post):
+        if _drop_caches in h:
+            h.remove(_drop_caches)
     for m in reversed(_modules):
         m.unregister()

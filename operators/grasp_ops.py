@@ -78,6 +78,11 @@ def reports_errors(execute):
         except ContactEditError as e:
             self.report({"ERROR"}, str(e))
             return {"CANCELLED"}
+        except Exception as e:            # a bug: still a report, with what to send us
+            import traceback
+            traceback.print_exc()
+            self.report({"ERROR"}, f"Internal error ({type(e).__name__}: {e}); details in the console")
+            return {"CANCELLED"}
     return run
 
 
@@ -104,7 +109,8 @@ def _resolve(context, arm_name, hand_name):
     if arm is None:
         raise ContactEditError("Choose the rig in the ContactEdit panel (or select the armature)")
     if hand is None:
-        kids = [c for c in arm.children if c.type == "MESH" and storage.has_pairs(c)]
+        kids = [c for c in arm.children if c.type == "MESH" and (storage.has_pairs(c) or any(
+            it.paired_object is not None for it in c.contact_edit.patches))]
         kids = kids or [c for c in arm.children if c.type == "MESH"]
         if not kids:
             raise ContactEditError(f"{arm.name} has no skinned mesh child; choose the skin in the panel")
@@ -137,8 +143,11 @@ def prepare_solve(context, op):
             setattr(op, k, getattr(s, k))
     arm, hand_obj = _resolve(context, op.armature, op.hand)
     rig = rig_of(arm, hand_obj, op.root)
-    hand_mesh = bridge.surface_mesh(hand_obj)
-    obj, pairs = storage.read_pairs(hand_obj, hand_mesh=hand_mesh)
+    if any(it.paired_object is not None for it in hand_obj.contact_edit.patches):
+        from . import patches
+        obj, pairs = patches.contact_pairs(hand_obj)      # the artist tools' paired patches
+    else:
+        obj, pairs = storage.read_pairs(hand_obj, hand_mesh=bridge.surface_mesh(hand_obj))
     hf, hb, q, m, w = gather(pairs, bridge.surface_mesh(obj))
     current = bridge.get_pose(arm, rig)
     last = arm.get(LAST)

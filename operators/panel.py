@@ -1,6 +1,7 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""The "ContactEdit" tab in the 3D View sidebar."""
+"""The "ContactEdit" sidebar tab, the toolbar tools, UI settings, keymap."""
 import bpy
+from bpy.props import BoolProperty, FloatProperty, PointerProperty
 
 
 def _core_status():
@@ -12,6 +13,25 @@ def _core_status():
         return "Geometry core ready", "CHECKMARK"
     except Exception as exc:  # shown to the artist, never raised in draw()
         return f"Core unavailable: {exc}", "ERROR"
+
+
+class ContactEditUISettings(bpy.types.PropertyGroup):
+    disk_size: FloatProperty(name="Disk Size", default=1.0, min=0.2, max=10.0,
+                             description="Size of the rotate/bend disks: a larger disk rotates finer")
+    show_disks: BoolProperty(name="Disks", default=True, description="Show rotate and bend disks")
+    brush_radius: FloatProperty(name="Brush Radius", default=0.004, min=0.0, subtype="DISTANCE")
+    brush_spacing: FloatProperty(name="Spacing", default=0.0008, min=1e-6, subtype="DISTANCE")
+    mirror: BoolProperty(name="Mirror", default=True, description="Mirror transferred patches (hand <-> object)")
+
+
+class CONTACTEDIT_UL_patches(bpy.types.UIList):
+    def draw_item(self, context, layout, data, item, icon, active_data, active_propname, index):
+        row = layout.row(align=True)
+        row.prop(item, "color", text="", emboss=True)
+        row.prop(item, "name", text="", emboss=False)
+        if item.paired_object is not None:
+            row.label(text="", icon="LINKED")
+        row.prop(item, "visible", text="", emboss=False, icon="HIDE_OFF" if item.visible else "HIDE_ON")
 
 
 class CONTACTEDIT_PT_main(bpy.types.Panel):
@@ -28,18 +48,125 @@ class CONTACTEDIT_PT_main(bpy.types.Panel):
         obj = context.active_object
         if obj is None or obj.type != "MESH":
             layout.label(text="Select a mesh to paint contacts on", icon="INFO")
-        else:
-            layout.label(text=f"Mesh: {obj.name}", icon="MESH_DATA")
+            return
+        data = obj.contact_edit
+        row = layout.row()
+        row.template_list("CONTACTEDIT_UL_patches", "", data, "patches", data, "active_index", rows=4)
+        col = row.column(align=True)
+        col.operator("contact_edit.duplicate_patch", text="", icon="DUPLICATE")
+        col.operator("contact_edit.delete_patch", text="", icon="X")
+        col.separator()
+        col.operator("contact_edit.group", text="", icon="GROUP").patches = "all"
+        col.operator("contact_edit.ungroup", text="", icon="UNLINKED")
+        if 0 <= data.active_index < len(data.patches):
+            self._active(layout, obj, data.patches[data.active_index])
+        box = layout.box()
+        box.label(text="Make Patches")
+        ui = context.scene.contact_edit_ui
+        r = box.row(align=True)
+        r.prop(ui, "brush_radius")
+        r.prop(ui, "brush_spacing")
+        r = box.row(align=True)
+        r.operator("contact_edit.patch_from_selection", text="Selection").source = "SELECTED"
+        r.operator("contact_edit.patch_from_selection", text="Group").source = "VERTEX_GROUP"
+        r.operator("contact_edit.patch_from_selection", text="Colors").source = "ATTRIBUTE"
+        box = layout.box()
+        box.label(text="Edit")
+        r = box.row(align=True)
+        r.operator("contact_edit.drag", icon="VIEW_PAN")
+        r.operator("contact_edit.new_axis", icon="CURVE_PATH")
+        r.operator("contact_edit.default_axis", text="Default Axis")
+        r = box.row(align=True)
+        r.prop(ui, "show_disks", toggle=True, icon="GIZMO")
+        r.prop(ui, "disk_size")
+        box = layout.box()
+        box.label(text="Transfer")
+        r = box.row(align=True)
+        r.prop(ui, "mirror")
+        op = r.operator("contact_edit.transfer", icon="EXPORT")
+        op.mirror = ui.mirror
+        box.operator("contact_edit.break_pairing", icon="UNLINKED")
+        box = layout.box()
+        box.label(text="Library")
+        r = box.row(align=True)
+        r.operator("contact_edit.save_preset", icon="FILE_TICK")
+        r.operator("contact_edit.apply_preset", icon="IMPORT")
+
+    def _active(self, layout, obj, item):
+        from . import patches
+        box = layout.box()
+        box.label(text=f"{item.name}: {len(item.points)} points", icon="MESH_DATA")
+        try:
+            stale = item.fingerprint != patches.surface(obj).fingerprint
+        except Exception as e:                 # never raise in draw()
+            box.label(text=str(e), icon="ERROR")
+            return
+        if stale:
+            box.label(text="The mesh topology changed", icon="ERROR")
+            box.operator("contact_edit.reproject", icon="SNAP_ON").index = obj.contact_edit.active_index
+        if item.paired_object is not None:
+            box.label(text=f"Paired with {item.paired_object.name}", icon="LINKED")
 
 
-_classes = (CONTACTEDIT_PT_main,)
+class CONTACTEDIT_TOOL_paint(bpy.types.WorkSpaceTool):
+    bl_space_type = "VIEW_3D"
+    bl_context_mode = "OBJECT"
+    bl_idname = "contact_edit.paint_tool"
+    bl_label = "Paint Contact"
+    bl_description = "Drag on the mesh to paint contact points (Shift: erase, Ctrl: add to the active patch)"
+    bl_icon = "brush.paint_weight.draw"
+    bl_keymap = (
+        ("contact_edit.paint", {"type": "LEFTMOUSE", "value": "PRESS"}, {"properties": [("mode", "NEW")]}),
+        ("contact_edit.paint", {"type": "LEFTMOUSE", "value": "PRESS", "ctrl": True},
+         {"properties": [("mode", "ADD")]}),
+        ("contact_edit.paint", {"type": "LEFTMOUSE", "value": "PRESS", "shift": True},
+         {"properties": [("mode", "ERASE")]}),
+    )
+
+    def draw_settings(context, layout, tool):
+        ui = context.scene.contact_edit_ui
+        layout.prop(ui, "brush_radius")
+        layout.prop(ui, "brush_spacing")
+
+
+class CONTACTEDIT_TOOL_transfer(bpy.types.WorkSpaceTool):
+    bl_space_type = "VIEW_3D"
+    bl_context_mode = "OBJECT"
+    bl_idname = "contact_edit.transfer_tool"
+    bl_label = "Transfer Contacts"
+    bl_description = "Click twice on the target: start point, then direction"
+    bl_icon = "ops.transform.transfer_data"
+    bl_keymap = (("contact_edit.transfer", {"type": "LEFTMOUSE", "value": "PRESS"}, None),)
+
+
+_classes = (ContactEditUISettings, CONTACTEDIT_UL_patches, CONTACTEDIT_PT_main)
+_tools = (CONTACTEDIT_TOOL_paint, CONTACTEDIT_TOOL_transfer)
+_keymaps = []
+KEYS = [("contact_edit.drag", "D"), ("contact_edit.transfer", "T"), ("contact_edit.new_axis", "A")]
 
 
 def register():
     for c in _classes:
         bpy.utils.register_class(c)
+    bpy.types.Scene.contact_edit_ui = PointerProperty(type=ContactEditUISettings)
+    if not bpy.app.background:
+        bpy.utils.register_tool(_tools[0], separator=True, group=True)
+        bpy.utils.register_tool(_tools[1], after={_tools[0].bl_idname})
+    wm = bpy.context.window_manager
+    kc = wm.keyconfigs.addon if wm else None
+    if kc:
+        km = kc.keymaps.new(name="3D View", space_type="VIEW_3D")
+        for idname, key in KEYS:
+            _keymaps.append((km, km.keymap_items.new(idname, key, "PRESS", shift=True, alt=True)))
 
 
 def unregister():
+    for km, kmi in _keymaps:
+        km.keymap_items.remove(kmi)
+    _keymaps.clear()
+    if not bpy.app.background:
+        for t in reversed(_tools):
+            bpy.utils.unregister_tool(t)
+    del bpy.types.Scene.contact_edit_ui
     for c in reversed(_classes):
         bpy.utils.unregister_class(c)

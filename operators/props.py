@@ -1,0 +1,65 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Patch data in the .blend: PropertyGroups on each object.
+
+``obj.contact_edit.patches`` is a collection of patches; each keeps its AE
+axis as a small JSON string, the mesh fingerprint, and per contact point
+(bulk arrays through foreach_get/set, float32) the axis index, r, theta, the
+object-space position at the last write (for drawing and re-projection) and
+the index of the paired point on the partner patch (-1 = unpaired).  Groups
+are lists of member patch ids.  Everything survives save/reload, undo and
+appending the object into another file; no Python references to Blender
+data are kept.
+"""
+import bpy
+from bpy.props import (BoolProperty, CollectionProperty, FloatProperty, FloatVectorProperty,
+                       IntProperty, PointerProperty, StringProperty)
+
+PALETTE = [(0.95, 0.25, 0.2), (0.2, 0.6, 0.95), (0.3, 0.85, 0.35), (0.95, 0.75, 0.2),
+           (0.75, 0.35, 0.9), (0.2, 0.85, 0.85), (0.95, 0.5, 0.7), (0.6, 0.6, 0.6)]
+
+
+class ContactEditPoint(bpy.types.PropertyGroup):
+    axis_index: IntProperty()
+    r: FloatProperty()
+    theta: FloatProperty()
+    co: FloatVectorProperty(size=3)
+    pair_index: IntProperty(default=-1)
+
+
+class ContactEditPatch(bpy.types.PropertyGroup):
+    uid: IntProperty(description="Stable id of the patch on its object")
+    model: StringProperty(default="AE")
+    axis_json: StringProperty(description="The patch axis (JSON)")
+    fingerprint: StringProperty(description="Topology of the mesh the patch was made on")
+    points: CollectionProperty(type=ContactEditPoint)
+    color: FloatVectorProperty(name="Color", subtype="COLOR", size=3, min=0.0, max=1.0,
+                               default=(0.95, 0.25, 0.2))
+    visible: BoolProperty(name="Visible", default=True)
+    paired_object: PointerProperty(name="Paired With", type=bpy.types.Object)
+    paired_uid: IntProperty(default=-1)
+
+
+class ContactEditGroup(bpy.types.PropertyGroup):
+    members: StringProperty(description="Comma-separated patch ids, the first one leads")
+
+
+class ContactEditObjectData(bpy.types.PropertyGroup):
+    patches: CollectionProperty(type=ContactEditPatch)
+    active_index: IntProperty(name="Active Patch", default=0)
+    groups: CollectionProperty(type=ContactEditGroup)
+    next_uid: IntProperty(default=1)
+
+
+_classes = (ContactEditPoint, ContactEditPatch, ContactEditGroup, ContactEditObjectData)
+
+
+def register():
+    for c in _classes:
+        bpy.utils.register_class(c)
+    bpy.types.Object.contact_edit = PointerProperty(type=ContactEditObjectData)
+
+
+def unregister():
+    del bpy.types.Object.contact_edit
+    for c in reversed(_classes):
+        bpy.utils.unregister_class(c)
