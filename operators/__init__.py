@@ -3,9 +3,9 @@
 import bpy
 from bpy.app.handlers import persistent
 
-from . import draw, gizmos, grasp_ops, panel, patch_ops, patches, props
+from . import draw, gizmos, grasp_ops, panel, patch_ops, patches, props, tools
 
-_modules = (props, panel, grasp_ops, patch_ops, draw, gizmos)
+_modules = (props, panel, grasp_ops, patch_ops, tools, draw, gizmos)   # tools after their operators
 
 
 @persistent

@@ -11,15 +11,16 @@ from . import patches
 _pending = {"undo": None}
 
 
-def _frame(obj, P, N):
+def _frame(obj, P, N, radius):
+    """World matrix of a disk of ``radius`` at P facing N (object space)."""
     from mathutils import Matrix, Vector
-    n = Vector(N).normalized()
+    n = Vector(tuple(N)).normalized()
     t = n.orthogonal().normalized()
-    M = Matrix.Identity(4)
-    M.col[0][:3] = t
-    M.col[1][:3] = n.cross(t)
-    M.col[2][:3] = n
-    M.col[3][:3] = Vector(P)
+    b = n.cross(t)
+    M = Matrix(((t.x * radius, b.x * radius, n.x * radius, P[0]),
+                (t.y * radius, b.y * radius, n.y * radius, P[1]),
+                (t.z * radius, b.z * radius, n.z * radius, P[2]),
+                (0.0, 0.0, 0.0, 1.0)))
     return obj.matrix_world @ M
 
 
@@ -61,6 +62,7 @@ class CONTACTEDIT_GGT_patch(bpy.types.GizmoGroup):
 
     def setup(self, context):
         self.rot = self.gizmos.new("GIZMO_GT_dial_3d")
+        self.rot.use_draw_scale = False          # world-space disk: its size is the gearing
         self.rot.draw_options = {"ANGLE_VALUE"}
         self.rot.color = 0.95, 0.75, 0.2
         self.rot.color_highlight = 1.0, 0.9, 0.4
@@ -89,17 +91,18 @@ class CONTACTEDIT_GGT_patch(bpy.types.GizmoGroup):
     def refresh(self, context):
         try:
             ob, item, p, P, N = self._state(context)
-        except Exception:
+        except Exception:          # a stale patch shows no disks (the panel says why)
             return
         size = context.scene.contact_edit_ui.disk_size
         h = p.mesh.mean_edge_length
         scale = max(8 * h, 0.004) * size
-        self.rot.matrix_basis = _frame(ob, P[0], N[0])
-        self.rot.scale_basis = scale
+        self.rot.matrix_basis = _frame(ob, P[0], N[0], scale)
+        self.rot.scale_basis = 1.0
         m = len(P)
         want = [] if m < 3 else sorted(set(np.linspace(1, m - 2, min(4, m - 2)).astype(int).tolist()))
         while len(self.bends) < len(want):
             gz = self.gizmos.new("GIZMO_GT_dial_3d")
+            gz.use_draw_scale = False
             gz.color = 0.3, 0.7, 0.95
             gz.color_highlight = 0.5, 0.85, 1.0
             self.bends.append((gz, [0.0, 0]))
@@ -110,8 +113,8 @@ class CONTACTEDIT_GGT_patch(bpy.types.GizmoGroup):
             gz.hide = False
             k = want[j]
             st[1] = k
-            gz.matrix_basis = _frame(ob, P[k], N[k])
-            gz.scale_basis = 0.6 * scale
+            gz.matrix_basis = _frame(ob, P[k], N[k], 0.6 * scale)
+            gz.scale_basis = 1.0
 
             def make(st=st):
                 def get():

@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""The "ContactEdit" sidebar tab, the toolbar tools, UI settings, keymap."""
+"""The "ContactEdit" sidebar tab: patch list, active patch, buttons; UI settings."""
 import bpy
 from bpy.props import BoolProperty, FloatProperty, PointerProperty
 
@@ -108,65 +108,16 @@ class CONTACTEDIT_PT_main(bpy.types.Panel):
             box.label(text=f"Paired with {item.paired_object.name}", icon="LINKED")
 
 
-class CONTACTEDIT_TOOL_paint(bpy.types.WorkSpaceTool):
-    bl_space_type = "VIEW_3D"
-    bl_context_mode = "OBJECT"
-    bl_idname = "contact_edit.paint_tool"
-    bl_label = "Paint Contact"
-    bl_description = "Drag on the mesh to paint contact points (Shift: erase, Ctrl: add to the active patch)"
-    bl_icon = "brush.paint_weight.draw"
-    bl_keymap = (
-        ("contact_edit.paint", {"type": "LEFTMOUSE", "value": "PRESS"}, {"properties": [("mode", "NEW")]}),
-        ("contact_edit.paint", {"type": "LEFTMOUSE", "value": "PRESS", "ctrl": True},
-         {"properties": [("mode", "ADD")]}),
-        ("contact_edit.paint", {"type": "LEFTMOUSE", "value": "PRESS", "shift": True},
-         {"properties": [("mode", "ERASE")]}),
-    )
-
-    def draw_settings(context, layout, tool):
-        ui = context.scene.contact_edit_ui
-        layout.prop(ui, "brush_radius")
-        layout.prop(ui, "brush_spacing")
-
-
-class CONTACTEDIT_TOOL_transfer(bpy.types.WorkSpaceTool):
-    bl_space_type = "VIEW_3D"
-    bl_context_mode = "OBJECT"
-    bl_idname = "contact_edit.transfer_tool"
-    bl_label = "Transfer Contacts"
-    bl_description = "Click twice on the target: start point, then direction"
-    bl_icon = "ops.transform.transfer_data"
-    bl_keymap = (("contact_edit.transfer", {"type": "LEFTMOUSE", "value": "PRESS"}, None),)
-
-
 _classes = (ContactEditUISettings, CONTACTEDIT_UL_patches, CONTACTEDIT_PT_main)
-_tools = (CONTACTEDIT_TOOL_paint, CONTACTEDIT_TOOL_transfer)
-_keymaps = []
-KEYS = [("contact_edit.drag", "D"), ("contact_edit.transfer", "T"), ("contact_edit.new_axis", "A")]
 
 
 def register():
     for c in _classes:
         bpy.utils.register_class(c)
     bpy.types.Scene.contact_edit_ui = PointerProperty(type=ContactEditUISettings)
-    if not bpy.app.background:
-        bpy.utils.register_tool(_tools[0], separator=True, group=True)
-        bpy.utils.register_tool(_tools[1], after={_tools[0].bl_idname})
-    wm = bpy.context.window_manager
-    kc = wm.keyconfigs.addon if wm else None
-    if kc:
-        km = kc.keymaps.new(name="3D View", space_type="VIEW_3D")
-        for idname, key in KEYS:
-            _keymaps.append((km, km.keymap_items.new(idname, key, "PRESS", shift=True, alt=True)))
 
 
 def unregister():
-    for km, kmi in _keymaps:
-        km.keymap_items.remove(kmi)
-    _keymaps.clear()
-    if not bpy.app.background:
-        for t in reversed(_tools):
-            bpy.utils.unregister_tool(t)
     del bpy.types.Scene.contact_edit_ui
     for c in reversed(_classes):
         bpy.utils.unregister_class(c)

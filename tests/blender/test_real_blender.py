@@ -8,6 +8,7 @@ import pathlib
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
@@ -112,3 +113,37 @@ def test_modal_solve_in_a_real_window(version, chroot_zip, tmp_path):
         import shutil
         (ROOT / "out" / "screenshots").mkdir(parents=True, exist_ok=True)
         shutil.copy(shot, ROOT / "out" / "screenshots" / f"solve_modal_{version}.png")
+
+
+@pytest.mark.parametrize("version", sorted(CHROOTS))
+def test_artist_tools_in_a_real_window(version, chroot_zip, tmp_path):
+    """Fig. 5.1 (a)-(d) driven with xdotool under Xvfb: paint a stroke with
+    the Paint Contact tool, drag (Shift+Alt+D), rotate with the disk, bend
+    with a bend disk, transfer with two clicks (Shift+Alt+T), undo, redo;
+    the stored data is checked after each step.  Screenshots go to
+    out/screenshots/<version>/ (docs/images has copies)."""
+    root, env = _install(version, chroot_zip, tmp_path)
+    state, shots = tmp_path / "state.json", tmp_path / "shots"
+    shots.mkdir()
+    script = ROOT / "tests" / "blender" / "gui_tools.sh"
+    r = _run(root, [f'xvfb-run -a -s "-screen 0 1400x900x24" bash {script} {state} {shots}'], env, timeout=500)
+    assert state.exists(), r.stdout[-3000:] + r.stderr[-3000:]
+    s = json.loads(state.read_text())
+    assert s["step"] == "done", (s.get("error"), s["step"])
+    rec = s["records"]
+    assert rec["paint"]["hand_patches"] == 1 and rec["paint"]["points"] > 100
+    a0, a1 = np.array(rec["paint"]["a1"]), np.array(rec["drag"]["a1"])
+    assert np.linalg.norm(a1 - a0) > 0.015                           # index -> middle fingertip
+    assert abs(a1[0] - (-0.0095)) < 0.004                            # the middle finger's axis line
+    turn = abs(rec["rotate"]["start_angle"] - rec["drag"]["start_angle"])
+    assert 0.5 < min(turn, 2 * np.pi - turn) < 2.0                   # the disk turned the patch
+    assert rec["rotate"]["hand_patches"] == 1                        # ...without painting
+    assert rec["bend"]["turning_sum"] > rec["rotate"]["turning_sum"] + 0.3
+    assert rec["transfer"]["mug_patches"] == 1 and rec["transfer"]["paired"] == "CE_Mug"
+    assert rec["undo"]["mug_patches"] == 0 and rec["undo"]["paired"] is None
+    assert rec["redo"]["mug_patches"] == 1 and rec["redo"]["paired"] == "CE_Mug"
+    import shutil
+    dst = ROOT / "out" / "screenshots" / version
+    dst.mkdir(parents=True, exist_ok=True)
+    for f in shots.glob("*.png"):
+        shutil.copy(f, dst / f.name)
