@@ -31,6 +31,7 @@ bench: $(STAMP)
 	$(PY) bench/core.py --write docs/benchmarks.md
 	$(PY) bench/grasp.py --write docs/benchmarks.md
 	$(PY) bench/models.py --write docs/benchmarks.md
+	$(PY) bench/interactive.py --write docs/benchmarks.md
 
 pictures: $(STAMP)
 	$(PY) scripts/render_models.py

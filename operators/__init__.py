@@ -9,6 +9,11 @@ _modules = (props, panel, grasp_ops, patch_ops, tools, draw, gizmos)   # tools a
 
 
 @persistent
+def _geometry_updated(scene, depsgraph):
+    patches.geometry_updated(depsgraph)
+
+
+@persistent
 def _drop_caches(*_args):
     """Numpy caches of Blender data are rebuilt after undo and file loads."""
     patches.clear_cache()
@@ -20,9 +25,12 @@ def register():
         m.register()
     for h in (bpy.app.handlers.load_post, bpy.app.handlers.undo_post, bpy.app.handlers.redo_post):
         h.append(_drop_caches)
+    bpy.app.handlers.depsgraph_update_post.append(_geometry_updated)
 
 
 def unregister():
+    if _geometry_updated in bpy.app.handlers.depsgraph_update_post:
+        bpy.app.handlers.depsgraph_update_post.remove(_geometry_updated)
     for h in (bpy.app.handlers.load_post, bpy.app.handlers.undo_post, bpy.app.handlers.redo_post):
         if _drop_caches in h:
             h.remove(_drop_caches)

@@ -43,9 +43,10 @@ class StrokeState:
 
 
 class DragState:
-    """Drag a patch: ``move(local point)`` translates a copy of the original
-    (so moves never accumulate error) and returns the preview positions
-    (object space); ``cancel`` restores; ``moved`` tells if anything moved."""
+    """Drag a patch: ``move(local point)`` parallel-transports the patch from
+    where it is to the point under the mouse — a translation along the mouse
+    path (thesis 4.1.1), each step short and cheap — and returns the preview
+    positions (object space); ``cancel`` restores the original."""
 
     def __init__(self, patch):
         self.original = patch.copy()
@@ -55,7 +56,7 @@ class DragState:
     def move(self, local_point):
         mesh = self.original.mesh
         f, b = mesh.closest_points([local_point])
-        p = self.original.copy()
+        p = self.current.copy()
         p.translate(int(f[0]), b[0])
         self.current = p
         self.moved = True

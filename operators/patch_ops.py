@@ -348,11 +348,18 @@ class CONTACTEDIT_OT_drag(bpy.types.Operator):
     @reports_errors
     def execute(self, context):
         obj = get_object(context, self.object)
+        state = getattr(self, "_state", None)
+        if state is not None and state.moved and not group_of(obj, patches.item_at(obj, self.index))[1:]:
+            # the interactive drag already moved the patch along the mouse path
+            item = patches.item_at(obj, self.index)
+            patches.write(obj, item, state.current, pairs=patches.pair_indices(item))
+            return {"FINISHED"}
         dst = surface_point(obj, self.location)
         edit(obj, self.index, lambda p: p.translate(*dst))
         return {"FINISHED"}
 
     def invoke(self, context, event):
+        self._state = None
         if bpy.app.background or context.area is None or context.area.type != "VIEW_3D":
             return self.execute(context)
         obj = context.active_object

@@ -21,25 +21,39 @@ def clear_cache(*_args):
 
 
 def surface(obj):
-    """Object-space SurfaceMesh of a mesh object's data (cached)."""
+    """Object-space SurfaceMesh of a mesh object's data (cached; the cache
+    entry is dropped when the depsgraph reports a geometry update of the
+    mesh, and on undo/redo/load)."""
     from ..contact_edit.mesh import SurfaceMesh
     from .bridge import mesh_arrays
     if obj is None or obj.type != "MESH":
         raise ContactEditError(f"{getattr(obj, 'name', 'Nothing')} is not a mesh object")
     me = obj.data
-    key = (obj.name, me.name, len(me.vertices), len(me.polygons))
+    key = (me.name, len(me.vertices), len(me.polygons))
     hit = _SURFACES.get(key)
-    V, F = mesh_arrays(me)
-    if hit is not None and len(hit.F) == len(F) and np.array_equal(hit.F, F) and np.allclose(hit.V, V):
+    if hit is not None:
         return hit
+    V, F = mesh_arrays(me)
     try:
         mesh = SurfaceMesh(V, F)
     except ContactEditError as e:
         raise ContactEditError(f"{obj.name}: {e}") from None
-    for k in [k for k in _SURFACES if k[0] == obj.name]:
+    for k in [k for k in _SURFACES if k[0] == me.name]:
         del _SURFACES[k]
     _SURFACES[key] = mesh
     return mesh
+
+
+def geometry_updated(depsgraph):
+    """depsgraph_update_post: forget meshes whose geometry changed."""
+    for u in depsgraph.updates:
+        if u.is_updated_geometry and getattr(u.id, "type", None) == "MESH":
+            name = u.id.original.data.name if hasattr(u.id, "data") else None
+            for k in [k for k in _SURFACES if k[0] == name]:
+                del _SURFACES[k]
+        elif u.is_updated_geometry and u.id.__class__.__name__ == "Mesh":
+            for k in [k for k in _SURFACES if k[0] == u.id.original.name]:
+                del _SURFACES[k]
 
 
 def find(obj, uid):

@@ -225,6 +225,17 @@ def test_stored_patches_survive_save_and_reload(scene, tmp_path):
     assert item2.paired_object == bpy.data.objects["CE_Mug"]
     f2, b2 = stored(hand2)[1].reconstruct()
     assert np.array_equal(f2, rec[0]) and np.abs(b2 - rec[1]).max() < 1e-5     # float32 storage
+    # appending the object into another file brings its patches along
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    with bpy.data.libraries.load(path) as (src, dst):
+        dst.objects = ["CE_Hand"]
+    appended = dst.objects[0]
+    bpy.context.scene.collection.objects.link(appended)
+    assert len(appended.contact_edit.patches) == 1
+    assert np.array_equal(patches.positions(appended.contact_edit.patches[0]), before[0])
+    assert stored(appended)[1].count == len(before[0])
+    bpy.ops.wm.open_mainfile(filepath=path)
+    hand2 = bpy.data.objects["CE_Hand"]
     # the grasp solver reads the artist's pairs directly
     paint(hand2, pad_stroke("thumb.03"))
     ops.transfer(object=hand2.name, target="CE_Mug", patches="1", start=tuple(loc + [0.0, -0.042, 0.07]),
