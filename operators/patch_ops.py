@@ -291,13 +291,17 @@ class CONTACTEDIT_OT_paint(bpy.types.Operator):
 
 
 # ---------------------------------------------------------------- editing
-class CONTACTEDIT_OT_default_axis(bpy.types.Operator):
+class _OnePatch:
+    """Mixin: the object and patch an operator works on."""
+    object: StringProperty(name="Object", description="Mesh object (empty: the active object)")
+    index: IntProperty(name="Patch", default=-1, description="Patch index (-1: the active patch)")
+
+
+class CONTACTEDIT_OT_default_axis(_OnePatch, bpy.types.Operator):
     """Give the patch its default axis (between its two farthest points)"""
     bl_idname = "contact_edit.default_axis"
     bl_label = "Default Axis"
     bl_options = {"REGISTER", "UNDO"}
-    object: StringProperty(name="Object")
-    index: IntProperty(name="Patch", default=-1)
 
     @reports_errors
     def execute(self, context):
@@ -310,13 +314,11 @@ class CONTACTEDIT_OT_default_axis(bpy.types.Operator):
         return {"FINISHED"}
 
 
-class CONTACTEDIT_OT_new_axis(bpy.types.Operator):
+class CONTACTEDIT_OT_new_axis(_OnePatch, bpy.types.Operator):
     """Re-parameterize the patch on a new axis through two points (two clicks)"""
     bl_idname = "contact_edit.new_axis"
     bl_label = "New Axis"
     bl_options = {"REGISTER", "UNDO"}
-    object: StringProperty(name="Object")
-    index: IntProperty(name="Patch", default=-1)
     start: FloatVectorProperty(name="Start", size=3, description="World-space first axis point")
     end: FloatVectorProperty(name="End", size=3, description="World-space last axis point")
 
@@ -336,13 +338,11 @@ class CONTACTEDIT_OT_new_axis(bpy.types.Operator):
         return _two_clicks_modal(self, context, event)
 
 
-class CONTACTEDIT_OT_drag(bpy.types.Operator):
+class CONTACTEDIT_OT_drag(_OnePatch, bpy.types.Operator):
     """Drag the patch (its first axis point) over the surface"""
     bl_idname = "contact_edit.drag"
     bl_label = "Drag Patch"
     bl_options = {"REGISTER", "UNDO"}
-    object: StringProperty(name="Object")
-    index: IntProperty(name="Patch", default=-1)
     location: FloatVectorProperty(name="Location", size=3, description="World-space destination of a_1")
 
     @reports_errors
@@ -403,13 +403,11 @@ class CONTACTEDIT_OT_drag(bpy.types.Operator):
         return {"RUNNING_MODAL"}
 
 
-class CONTACTEDIT_OT_rotate(bpy.types.Operator):
+class CONTACTEDIT_OT_rotate(_OnePatch, bpy.types.Operator):
     """Rotate the patch about its first axis point (the rotate disk)"""
     bl_idname = "contact_edit.rotate"
     bl_label = "Rotate Patch"
     bl_options = {"REGISTER", "UNDO"}
-    object: StringProperty(name="Object")
-    index: IntProperty(name="Patch", default=-1)
     angle: FloatProperty(name="Angle", subtype="ANGLE", description="Counter-clockwise about the normal")
 
     @reports_errors
@@ -419,13 +417,11 @@ class CONTACTEDIT_OT_rotate(bpy.types.Operator):
         return {"FINISHED"}
 
 
-class CONTACTEDIT_OT_bend(bpy.types.Operator):
+class CONTACTEDIT_OT_bend(_OnePatch, bpy.types.Operator):
     """Bend the patch: change the turning angle at an intermediate axis point (a bend disk)"""
     bl_idname = "contact_edit.bend"
     bl_label = "Bend Patch"
     bl_options = {"REGISTER", "UNDO"}
-    object: StringProperty(name="Object")
-    index: IntProperty(name="Patch", default=-1)
     axis_point: IntProperty(name="Axis Point", default=1, min=1,
                             description="Intermediate axis point (1 .. m-2)")
     angle: FloatProperty(name="Angle", subtype="ANGLE")
@@ -509,13 +505,11 @@ class CONTACTEDIT_OT_transfer(bpy.types.Operator):
         return _two_clicks_modal(self, context, event)
 
 
-class CONTACTEDIT_OT_break_pairing(bpy.types.Operator):
+class CONTACTEDIT_OT_break_pairing(_OnePatch, bpy.types.Operator):
     """Remove the pairing between the patch and its partner"""
     bl_idname = "contact_edit.break_pairing"
     bl_label = "Break Pairing"
     bl_options = {"REGISTER", "UNDO"}
-    object: StringProperty(name="Object")
-    index: IntProperty(name="Patch", default=-1)
 
     @reports_errors
     def execute(self, context):
@@ -552,13 +546,11 @@ class CONTACTEDIT_OT_group(bpy.types.Operator):
         return {"FINISHED"}
 
 
-class CONTACTEDIT_OT_ungroup(bpy.types.Operator):
+class CONTACTEDIT_OT_ungroup(_OnePatch, bpy.types.Operator):
     """Dissolve the group of the active patch"""
     bl_idname = "contact_edit.ungroup"
     bl_label = "Ungroup"
     bl_options = {"REGISTER", "UNDO"}
-    object: StringProperty(name="Object")
-    index: IntProperty(name="Patch", default=-1)
 
     @reports_errors
     def execute(self, context):
@@ -571,13 +563,11 @@ class CONTACTEDIT_OT_ungroup(bpy.types.Operator):
         raise ContactEditError(f"{item.name} is not in a group")
 
 
-class CONTACTEDIT_OT_delete_patch(bpy.types.Operator):
+class CONTACTEDIT_OT_delete_patch(_OnePatch, bpy.types.Operator):
     """Delete the patch (its partner loses the pairing)"""
     bl_idname = "contact_edit.delete_patch"
     bl_label = "Delete Patch"
     bl_options = {"REGISTER", "UNDO"}
-    object: StringProperty(name="Object")
-    index: IntProperty(name="Patch", default=-1)
 
     @reports_errors
     def execute(self, context):
@@ -587,13 +577,11 @@ class CONTACTEDIT_OT_delete_patch(bpy.types.Operator):
         return {"FINISHED"}
 
 
-class CONTACTEDIT_OT_duplicate_patch(bpy.types.Operator):
+class CONTACTEDIT_OT_duplicate_patch(_OnePatch, bpy.types.Operator):
     """Duplicate the patch (unpaired)"""
     bl_idname = "contact_edit.duplicate_patch"
     bl_label = "Duplicate Patch"
     bl_options = {"REGISTER", "UNDO"}
-    object: StringProperty(name="Object")
-    index: IntProperty(name="Patch", default=-1)
 
     @reports_errors
     def execute(self, context):
@@ -607,13 +595,11 @@ class CONTACTEDIT_OT_duplicate_patch(bpy.types.Operator):
         return {"FINISHED"}
 
 
-class CONTACTEDIT_OT_reproject(bpy.types.Operator):
-    """Re-project patches onto the mesh after its topology changed (closest points)"""
+class CONTACTEDIT_OT_reproject(_OnePatch, bpy.types.Operator):
+    """Re-project patches onto the mesh after its topology changed (closest points); index -1: every patch that needs it"""
     bl_idname = "contact_edit.reproject"
     bl_label = "Re-project"
     bl_options = {"REGISTER", "UNDO"}
-    object: StringProperty(name="Object")
-    index: IntProperty(name="Patch", default=-1, description="-1: every patch that needs it")
 
     @reports_errors
     def execute(self, context):

@@ -26,6 +26,8 @@ import numpy as np
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "scripts"))
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
+from gui_common import save_state, view3d  # noqa: E402
 ARGS = sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else []
 STATE = ARGS[0] if ARGS else "/tmp/ce_gui_tools.json"
 MOD = "bl_ext.user_default.contact_edit"
@@ -35,16 +37,8 @@ CTX = {}
 
 
 def save():
-    with open(STATE + ".tmp", "w") as f:
-        json.dump(S, f)
-    os.replace(STATE + ".tmp", STATE)
+    save_state(STATE, S)
 
-
-def view3d():
-    win = bpy.context.window_manager.windows[0]
-    area = next(a for a in win.screen.areas if a.type == "VIEW_3D")
-    region = next(r for r in area.regions if r.type == "WINDOW")
-    return win, area, region
 
 
 def to_screen(P):
