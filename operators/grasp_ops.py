@@ -13,7 +13,7 @@ import numpy as np
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty, StringProperty
 
 from ..contact_edit.errors import ContactEditError
-from . import bridge, storage
+from . import bridge, patches
 
 LAST = "contact_edit_last_solution"
 METHOD_ITEMS = [
@@ -109,8 +109,7 @@ def _resolve(context, arm_name, hand_name):
     if arm is None:
         raise ContactEditError("Choose the rig in the ContactEdit panel (or select the armature)")
     if hand is None:
-        kids = [c for c in arm.children if c.type == "MESH" and (storage.has_pairs(c) or any(
-            it.paired_object is not None for it in c.contact_edit.patches))]
+        kids = [c for c in arm.children if patches.has_pairs(c)]
         kids = kids or [c for c in arm.children if c.type == "MESH"]
         if not kids:
             raise ContactEditError(f"{arm.name} has no skinned mesh child; choose the skin in the panel")
@@ -143,11 +142,7 @@ def prepare_solve(context, op):
             setattr(op, k, getattr(s, k))
     arm, hand_obj = _resolve(context, op.armature, op.hand)
     rig = rig_of(arm, hand_obj, op.root)
-    if any(it.paired_object is not None for it in hand_obj.contact_edit.patches):
-        from . import patches
-        obj, pairs = patches.contact_pairs(hand_obj)      # the artist tools' paired patches
-    else:
-        obj, pairs = storage.read_pairs(hand_obj, hand_mesh=bridge.surface_mesh(hand_obj))
+    obj, pairs = patches.contact_pairs(hand_obj)      # the paired patches on the skin
     hf, hb, q, m, w = gather(pairs, bridge.surface_mesh(obj))
     current = bridge.get_pose(arm, rig)
     last = arm.get(LAST)
@@ -330,7 +325,7 @@ class CONTACTEDIT_OT_contacts_from_pose(bpy.types.Operator):
         rig = rig_of(arm, hand_obj)
         pairs = contacts_from_pose(rig, bridge.get_pose(arm, rig), bridge.surface_mesh(hand_obj),
                                    bridge.surface_mesh(tgt), self.distance, self.cutoff, self.min_points)
-        storage.write_pairs(hand_obj, tgt, pairs)
+        patches.store_pairs(hand_obj, tgt, pairs, replace=True)
         n = sum(len(p.pairing[0]) for p in pairs)
         self.report({"INFO"}, f"{len(pairs)} paired patches ({n} points): "
                               + ", ".join(p.name for p in pairs))
@@ -392,12 +387,9 @@ class CONTACTEDIT_PT_grasp(bpy.types.Panel):
         col.use_property_split = True
         col.prop(s, "rig")
         col.prop(s, "hand")
-        if s.hand is not None and storage.has_pairs(s.hand):
-            try:
-                n = len(json.loads(s.hand[storage.KEY])["pairs"])
-                col.label(text=f"{n} paired patches", icon="LINKED")
-            except (TypeError, ValueError, KeyError):
-                col.label(text="Stored pairs are damaged", icon="ERROR")
+        if patches.has_pairs(s.hand):
+            n = sum(it.paired_object is not None for it in s.hand.contact_edit.patches)
+            col.label(text=f"{n} paired patches", icon="LINKED")
         col.prop(s, "method")
         col.prop(s, "max_iter")
         sub = col.column(heading="Weights", align=True)

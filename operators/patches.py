@@ -216,3 +216,38 @@ def contact_pairs(hand_obj):
     if not pairs:
         raise ContactEditError(f"{hand_obj.name} has no paired patches: transfer some onto the object")
     return target, pairs
+
+
+def store_pairs(hand_obj, obj, pairs, replace=False):
+    """Store ContactPairs (from the core: transfers, contacts_from_pose, the
+    main job) as paired patches on ``hand_obj`` and ``obj``; ``replace``
+    first removes the hand's existing patches paired with ``obj``."""
+    from ..contact_edit.ae import AEPatch
+    hm, om = surface(hand_obj), surface(obj)
+    if replace:
+        for i in reversed(range(len(hand_obj.contact_edit.patches))):
+            it = hand_obj.contact_edit.patches[i]
+            if it.paired_object == obj:
+                j, _ = find(obj, it.paired_uid)
+                if j >= 0:
+                    obj.contact_edit.patches[j].paired_object = None
+                    remove(obj, j)
+                remove(hand_obj, i)
+    for p in pairs:
+        hp = AEPatch.from_dict(p.hand.to_dict(), hm)      # intrinsic: rebased on object space
+        op = AEPatch.from_dict(p.obj.to_dict(), om)
+        h_idx, o_idx = (np.asarray(a, np.int64) for a in p.pairing)
+        hpairs = np.full(hp.count, -1, np.int64)
+        opairs = np.full(op.count, -1, np.int64)
+        hpairs[h_idx], opairs[o_idx] = o_idx, h_idx
+        hi, oi = new_item(hand_obj, p.name), new_item(obj, p.name)
+        write(hand_obj, hi, hp, hpairs)
+        write(obj, oi, op, opairs)
+        oi.color = hi.color
+        hi.paired_object, hi.paired_uid = obj, oi.uid
+        oi.paired_object, oi.paired_uid = hand_obj, hi.uid
+
+
+def has_pairs(obj):
+    return obj is not None and obj.type == "MESH" and any(
+        it.paired_object is not None for it in obj.contact_edit.patches)

@@ -10,8 +10,8 @@
 4. solve Eq. 5.1 with NLopt SLSQP from the rest pose: first the wrist only
    (fingers locked), then every DOF (a staged solve, thesis 5.4.4);
 5. report contact distance, normal alignment, penetration and the
-   Ferrari-Canny quality; save ``out/demo.blend`` (posed rig, pairs stored on
-   the hand, a keyframe), reload it and check the stored pairs and pose;
+   Ferrari-Canny quality; save ``out/demo.blend`` (posed rig, the paired
+   patches on hand and mug — editable with the artist tools — a keyframe), reload it and check the stored pairs and pose;
    render ``out/demo.png`` with Cycles; print the JSON report.
 """
 import argparse
@@ -42,8 +42,10 @@ def main(argv=None):
     from render_util import add_mesh, dots, render, stage
     load_extension()
     import bpy
+    from contact_edit_ext import register
+    register()                        # the patch storage (PropertyGroups) and operators
     from contact_edit_ext.contact_edit.pairing import gather
-    from contact_edit_ext.operators import bridge, storage
+    from contact_edit_ext.operators import bridge, patches
     from contact_edit_ext.solvers import grasp, quality
     from assets.contacts import default_mug_pairs
 
@@ -89,7 +91,7 @@ def main(argv=None):
         pb.keyframe_insert("rotation_euler", frame=1)
         if not all(pb.lock_location):
             pb.keyframe_insert("location", frame=1)
-    storage.write_pairs(hand_obj, mug_obj, pairs)
+    patches.store_pairs(hand_obj, mug_obj, pairs)
     arm["contact_edit_last_solution"] = list(map(float, theta))
 
     # pair points for the picture
@@ -112,7 +114,7 @@ def main(argv=None):
     # 5: reload and check what was stored
     bpy.ops.wm.open_mainfile(filepath=str(blend))
     arm2, hand2 = bpy.data.objects["CE_HandRig"], bpy.data.objects["CE_Hand"]
-    _, pairs2 = storage.read_pairs(hand2)
+    _, pairs2 = patches.contact_pairs(hand2)
     hf2, hb2, q2, _, _ = gather(pairs2, bridge.surface_mesh(bpy.data.objects["CE_Mug"]))
     reload_err = float(np.abs(q2 - q).max()) if len(q2) == len(q) else float("inf")
     pose_err = float(np.abs(bridge.get_pose(arm2, rig) - theta).max())
@@ -132,7 +134,7 @@ def main(argv=None):
     })
     if fk_err > 1e-5:
         report["errors"].append(f"FK parity {fk_err:.2e} > 1e-5")
-    if reload_err > 1e-9 or pose_err > 1e-5:
+    if reload_err > 1e-6 or pose_err > 1e-5:          # r, theta are stored as float32
         report["errors"].append("stored pairs or pose changed on reload")
     print(json.dumps(report, indent=2))
     return 0 if not report["errors"] else 1

@@ -20,7 +20,7 @@ bpy.ops.wm.read_factory_settings(use_empty=True)      # (this resets add-ons: en
 addon_utils.enable(mod, default_set=True)
 import importlib  # noqa: E402
 bridge = importlib.import_module(mod + ".operators.bridge")
-storage = importlib.import_module(mod + ".operators.storage")
+patches = importlib.import_module(mod + ".operators.patches")
 import nlopt  # noqa: E402
 out["nlopt"] = nlopt.__file__
 
@@ -34,7 +34,7 @@ out["scene"] = build.build_scene(bpy, core)
 hand, mug_obj = bpy.data.objects["CE_Hand"], bpy.data.objects["CE_Mug"]
 from contact_edit_ext.operators import bridge as local_bridge  # noqa: E402  (same classes as assets/)
 pairs = default_mug_pairs(local_bridge.surface_mesh(hand), local_bridge.surface_mesh(mug_obj), mug_obj.location)
-storage.write_pairs(hand, mug_obj, pairs)
+patches.store_pairs(hand, mug_obj, pairs)
 # staged, as an artist would: wrist first, then everything
 r1 = bpy.ops.contact_edit.solve_grasp(armature="CE_HandRig", hand="CE_Hand", only_bones="wrist")
 r2 = bpy.ops.contact_edit.solve_grasp(armature="CE_HandRig", hand="CE_Hand", insert_keyframe=True)

@@ -49,7 +49,7 @@ def modal_running():
 def setup():
     addon_utils.enable(mod, default_set=True)
     import importlib
-    storage = importlib.import_module(mod + ".operators.storage")
+    patches = importlib.import_module(mod + ".operators.patches")
     from extpath import load_extension
     load_extension()
     from contact_edit_ext import contact_edit as core
@@ -61,7 +61,7 @@ def setup():
     build.build_scene(bpy, core)
     hand, mug = bpy.data.objects["CE_Hand"], bpy.data.objects["CE_Mug"]
     pairs = default_mug_pairs(bridge.surface_mesh(hand), bridge.surface_mesh(mug), mug.location)
-    storage.write_pairs(hand, mug, pairs)
+    patches.store_pairs(hand, mug, pairs)
     win, area, region = view3d()
     r3d = area.spaces.active.region_3d
     r3d.view_location = (0.0, 0.09, -0.09)

@@ -17,7 +17,7 @@ sys.path.insert(0, str(ROOT))
 from contact_edit_ext import register, unregister          # noqa: E402
 from contact_edit_ext.contact_edit import ContactEditError   # noqa: E402
 from contact_edit_ext.contact_edit.pairing import gather   # noqa: E402
-from contact_edit_ext.operators import bridge, storage      # noqa: E402
+from contact_edit_ext.operators import bridge, patches      # noqa: E402
 from contact_edit_ext.solvers import grasp                  # noqa: E402
 
 SCENE = ROOT / "assets" / "default_scene.blend"
@@ -231,11 +231,11 @@ def test_solve_grasp_operator_batch_prior_keyframe_and_reload(tmp_path):
     before = [tuple(pb.rotation_euler) for pb in arm.pose.bones]
     # no pairs yet: a clear error, the pose untouched
     # (an ERROR report reaches a script as RuntimeError with the message)
-    with pytest.raises(RuntimeError, match="no contact pairs"):
+    with pytest.raises(RuntimeError, match="no paired patches"):
         bpy.ops.contact_edit.solve_grasp(armature="CE_HandRig", hand="CE_Hand")
     assert [tuple(pb.rotation_euler) for pb in arm.pose.bones] == before
     pairs, mug = _default_pairs()
-    storage.write_pairs(hand, mug_obj, pairs)
+    patches.store_pairs(hand, mug_obj, pairs)
     r = bpy.ops.contact_edit.solve_grasp(armature="CE_HandRig", hand="CE_Hand", insert_keyframe=True)
     assert r == {"FINISHED"}
     rep = json.loads(arm["contact_edit_report"])
@@ -259,11 +259,11 @@ def test_solve_grasp_operator_batch_prior_keyframe_and_reload(tmp_path):
     path = str(tmp_path / "grasp.blend")
     bpy.ops.wm.save_as_mainfile(filepath=path)
     bpy.ops.wm.open_mainfile(filepath=path)
-    obj, again = storage.read_pairs(bpy.data.objects["CE_Hand"])
+    obj, again = patches.contact_pairs(bpy.data.objects["CE_Hand"])
     assert obj.name == "CE_Mug"
     q1 = gather(pairs, mug)[2]
     q2 = gather(again, bridge.surface_mesh(obj))[2]
-    assert np.abs(q1 - q2).max() < 1e-12
+    assert np.abs(q1 - q2).max() < 1e-6                 # float32 storage of r, theta
 
 
 def test_contacts_from_pose_then_resolve():
@@ -277,7 +277,7 @@ def test_contacts_from_pose_then_resolve():
     r = bpy.ops.contact_edit.contacts_from_pose(armature="CE_HandRig", hand="CE_Hand", target="CE_Mug",
                                                 distance=0.004, cutoff=0.01)
     assert r == {"FINISHED"}
-    _, found = storage.read_pairs(hand)
+    _, found = patches.contact_pairs(hand)
     names = {p.name for p in found}
     assert {"wrist", "thumb.03", "index.03", "middle.03"} <= names
     # every pair is within the cutoff at the pose it came from
@@ -300,11 +300,10 @@ def test_contacts_from_pose_then_resolve():
     bpy.context.scene.collection.objects.link(fan)
     with pytest.raises(ContactEditError, match="Fan"):
         bridge.surface_mesh(fan)
-    storage.write_pairs(hand, fan, found)
-    before = bridge.get_pose(arm, rig)
-    with pytest.raises(RuntimeError, match="Fan"):
-        bpy.ops.contact_edit.solve_grasp(armature="CE_HandRig", hand="CE_Hand")
-    assert np.array_equal(bridge.get_pose(arm, rig), before)
+    n = len(hand.contact_edit.patches)
+    with pytest.raises(ContactEditError, match="Fan"):
+        patches.store_pairs(hand, fan, found)           # pairing with it is refused up front
+    assert len(hand.contact_edit.patches) == n
 
 
 def build_gripper():
@@ -398,6 +397,6 @@ def test_rigid_parts_wrapper_follows_the_parts_and_solves():
     sel = np.arange(len(near))
     pair = ContactPair("pad", AEPatch.from_points(wm, pf, pb), AEPatch.from_points(cm, cf, cb), (sel, sel))
     cube = ball
-    storage.write_pairs(wrapper, cube, [pair])
+    patches.store_pairs(wrapper, cube, [pair])
     bridge.set_pose(arm, rig, rig.rest_theta)
     assert bpy.ops.contact_edit.solve_grasp(armature="Gripper", hand=wrapper.name) == {"FINISHED"}
