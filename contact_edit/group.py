@@ -17,6 +17,18 @@ from .errors import ContactEditError
 from .geodesics import shortest_path
 
 
+def _link(mesh, a, b):
+    """Geodesic legs from a to b: one shortest geodesic, or - when one shot
+    cannot hit b (long paths over saddles, e.g. finger to finger) - short
+    legs through waypoints of the edge-flip geodesic."""
+    from .geodesics import _waypoints
+    try:
+        return [shortest_path(mesh, a, b)]
+    except ContactEditError:
+        pts = _waypoints(mesh, a, b)
+        return [shortest_path(mesh, x, y, tol=0.25) for x, y in zip(pts[:-1], pts[1:])]
+
+
 class PatchGroup:
     """A temporary group of AE patches on one mesh that edits as one patch."""
 
@@ -40,18 +52,25 @@ class PatchGroup:
             n += p.axis.count
             if i + 1 < len(self.members):
                 q = self.members[i + 1]
-                path = shortest_path(mesh, (st.faces[-1], st.bary[-1]), (q.axis.start_face, q.axis.start_bary))
-                f0, b0, d0 = path.start_dir
+                legs = _link(mesh, (st.faces[-1], st.bary[-1]), (q.axis.start_face, q.axis.start_bary))
+                f0, b0, d0 = legs[0].start_dir
                 # at p's last point: incoming direction -> connecting geodesic
                 turning.append(float(tangent.signed_angle(
                     mesh, st.faces[-1:], st.bary[-1:], st.dirs[-1:], np.array([f0]), d0[None])[0]))
-                lengths.append(path.length)
-                ef = np.array([path.end_face])
-                eb = np.clip(mesh.barycentric(ef, path.points[-1:]), 0, None)
-                eb /= eb.sum()
+                for j, leg in enumerate(legs):
+                    lengths.append(leg.length)
+                    ef = np.array([leg.end_face])
+                    eb = np.clip(mesh.barycentric(ef, leg.points[-1:]), 0, None)
+                    eb /= eb.sum()
+                    if j + 1 < len(legs):       # a waypoint: this leg's end -> the next leg
+                        nf, _, nd = legs[j + 1].start_dir
+                        turning.append(float(tangent.signed_angle(
+                            mesh, ef, eb, leg.end_dir[None], np.array([nf]), nd[None])[0]))
                 # at q's first point: connecting geodesic's end -> q's own direction
                 turning.append(float(tangent.signed_angle(
-                    mesh, ef, eb, path.end_dir[None], np.array([q.axis.start_face]), q.axis.start_dir[None])[0]))
+                    mesh, ef, eb, legs[-1].end_dir[None], np.array([q.axis.start_face]),
+                    q.axis.start_dir[None])[0]))
+                n += len(legs) - 1              # the waypoints are axis points of the group
         first = self.members[0].axis
         self.axis = Axis(mesh, first.start_face, first.start_bary, first.start_dir, lengths, turning)
 

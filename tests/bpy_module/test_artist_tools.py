@@ -191,7 +191,7 @@ def test_presets_same_mesh_and_by_transfer(scene, tmp_path, monkeypatch):
     monkeypatch.setattr(patch_ops, "preset_dir", lambda: str(tmp_path))
     hand, mug = scene
     paint(hand, pad_stroke("index.03"))
-    paint(hand, pad_stroke("index.02"))
+    paint(hand, pad_stroke("middle.03"))
     assert ops.save_preset(object=hand.name, patches="all", name="two tips") == {"FINISHED"}
     assert (tmp_path / "two tips.json").exists()
     assert ops.apply_preset(object=hand.name, name="two tips") == {"FINISHED"}
@@ -305,3 +305,28 @@ def test_overlay_geometry_is_computed_without_a_gpu(scene):
     geo = draw.overlay_geometry(bpy.context)
     kinds = [g[0] for g in geo]
     assert kinds.count("points") == 2 and "strip" in kinds and "handle" in kinds and "lines" in kinds
+
+
+def test_group_across_fingers_moves_and_transfers_as_one(scene):
+    """Fig. 5.6: fingertips of different fingers grouped (the link between
+    them is a long geodesic over the finger web, built from legs), dragged
+    and transferred as one; each member keeps its shape."""
+    hand, mug = scene
+    paint(hand, pad_stroke("index.03"))
+    paint(hand, pad_stroke("thumb.03"))
+    n = [len(it.points) for it in hand.contact_edit.patches]
+    assert ops.group(object=hand.name, patches="0,1") == {"FINISHED"}
+    P0 = [patches.positions(it) for it in hand.contact_edit.patches]
+    hand.contact_edit.active_index = 0
+    assert ops.rotate(object=hand.name, angle=0.05) == {"FINISHED"}
+    P1 = [patches.positions(it) for it in hand.contact_edit.patches]
+    for a, b in zip(P0, P1):                       # members keep their shape (pairwise distances)
+        i, j = np.random.default_rng(0).integers(0, len(a), (2, 200))
+        da, db = np.linalg.norm(a[i] - a[j], axis=1), np.linalg.norm(b[i] - b[j], axis=1)
+        assert np.median(np.abs(da - db)) < 5e-4
+    assert np.linalg.norm(P1[1].mean(axis=0) - P0[1].mean(axis=0)) > 1e-3    # the thumb swung along
+    loc = np.array(mug.location)
+    assert ops.transfer(object=hand.name, target=mug.name, start=tuple(loc + [-0.042, 0, 0.05]),
+                        toward=tuple(loc + [-0.042, 0.01, 0.05])) == {"FINISHED"}
+    assert [len(it.points) for it in mug.contact_edit.patches] == n
+    assert len(mug.contact_edit.groups) == 1
