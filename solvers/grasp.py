@@ -142,13 +142,18 @@ class GraspObjective:
         th[self.free] = np.clip(x, self.lower, self.upper)
         return th
 
-    def terms(self, theta):
-        P, U = self.rig.skin(theta, self.bind)
-        d2 = ((P - self.q) ** 2).sum(axis=1) / self.u ** 2
+    def _contact(self, P, U):
+        """(e = P - q, a = 1 + n_h . n_o, distance term, normal term)."""
+        e = P - self.q
         a = 1.0 + (U * self.m).sum(axis=1)
-        pr = ((theta - self.prior) / self.scale) ** 2
-        t = {"distance": float(self.wd @ d2), "normal": float(self.wn @ a ** 2),
-             "prior": float(self.wp @ pr)}
+        return e, a, float(self.wd @ (e * e).sum(axis=1)) / self.u ** 2, float(self.wn @ (a * a))
+
+    def terms(self, theta, posed=None):
+        """Objective per term at theta; ``posed`` = (P, U) if already skinned."""
+        P, U = posed if posed is not None else self.rig.skin(theta, self.bind)
+        _, _, fd, fn = self._contact(P, U)
+        t = {"distance": fd, "normal": fn,
+             "prior": float(self.wp @ (((theta - self.prior) / self.scale) ** 2))}
         t["total"] = t["distance"] + t["normal"] + t["prior"]
         return t
 
@@ -157,13 +162,9 @@ class GraspObjective:
         self.n_eval += 1
         if not need_grad:
             return self.terms(th)["total"], None
-        u2 = self.u ** 2
-
         def loss(P, U):
-            e = P - self.q
-            a = 1.0 + (U * self.m).sum(axis=1)
-            f = float(self.wd @ (e * e).sum(axis=1)) / u2 + float(self.wn @ (a * a))
-            return f, (2.0 / u2) * self.wd[:, None] * e, 2.0 * (self.wn * a)[:, None] * self.m
+            e, a, fd, fn = self._contact(P, U)
+            return fd + fn, (2.0 / self.u ** 2) * self.wd[:, None] * e, 2.0 * (self.wn * a)[:, None] * self.m
 
         f, g = self.rig.skin_vjp(th, self.bind, loss)
         dp = (th - self.prior) / self.scale
@@ -202,8 +203,8 @@ def solve(rig, hand_faces, hand_bary, target_xyz, target_normals, theta0=None, p
 
     ``hand_faces``/``hand_bary``: surface points of the rig's rest skin;
     ``target_xyz``/``target_normals``: the paired object points (world,
-    scene units) and their outward normals.  ``theta0`` start (default the
-    rig's current pose), ``prior`` theta_P (default ``rig.rest_theta``),
+    scene units) and their outward normals.  ``theta0`` start (default
+    ``rig.rest_theta``), ``prior`` theta_P (default ``rig.rest_theta``),
     ``weights`` {'distance', 'normal', 'prior'} scalars or per-point /
     per-DOF arrays, ``locked`` DOF indices or a bool mask kept at theta0.
     ``method``: one of METHODS; ``gradient`` 'analytic' or 'forward'
@@ -226,8 +227,8 @@ def solve(rig, hand_faces, hand_bary, target_xyz, target_normals, theta0=None, p
                                         fd_step, ftol_rel, xtol_rel, stop_flag)
     elapsed = time.perf_counter() - t0
     theta = obj.full(x)
-    terms = obj.terms(theta)
     P, U = rig.skin(theta, obj.bind)
+    terms = obj.terms(theta, (P, U))
     d = np.linalg.norm(P - obj.q, axis=1)
     return GraspResult(theta=theta, objective=terms, iterations=iters, evaluations=obj.n_eval,
                        time=elapsed, status=status, method=method,
@@ -295,9 +296,7 @@ def _solve_nlopt(obj, x0, method, max_iter, callback, history, gradient, fd_step
     except nlopt.RoundoffLimited:
         status = "roundoff_limited"
     except (ValueError, RuntimeError) as e:
-        if failure:
-            pass
-        else:
+        if not failure:                 # else: our own exception, re-raised below
             status = f"failed: {e}"
     if failure:
         e = failure[0]

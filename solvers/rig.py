@@ -43,9 +43,8 @@ def axis_rotation(axis, angle):
 
 
 _GEN_ROT = []
-for _a in range(3):
+for _i, _j in _PLANES:
     _G = np.zeros((4, 4))
-    _i, _j = [(1, 2), (2, 0), (0, 1)][_a]
     _G[_i, _j], _G[_j, _i] = -1.0, 1.0
     _GEN_ROT.append(_G)
 _GEN_LOC = []
@@ -67,14 +66,22 @@ class Dof:
 
 class Binding:
     """Skin binding of n points: rest positions X, rest normals N (world),
-    weights W (n, B); plus the sparse (point, bone) entries grouped by bone
-    that the fast evaluation uses."""
+    weights W (n, B).  Small bindings (contact points) keep the weighted rest
+    data as dense (n, 3B) matrices, so posing and the gradient are a handful
+    of matrix products; large ones (whole skins) keep the sparse (point,
+    bone) entries grouped by bone."""
 
     DENSE_LIMIT = 400_000        # n x B entries
 
     def __init__(self, X, N, W):
-        import scipy.sparse as sp
         self.X, self.N, self.W = (np.asarray(a, float) for a in (X, N, W))
+        n, B = self.W.shape
+        self.dense = n * B <= self.DENSE_LIMIT
+        if self.dense:
+            self.WX = (self.W[:, :, None] * self.X[:, None, :]).reshape(n, 3 * B)
+            self.WN = (self.W[:, :, None] * self.N[:, None, :]).reshape(n, 3 * B)
+            return
+        import scipy.sparse as sp
         rows, bones = np.nonzero(self.W)
         order = np.lexsort((rows, bones))
         self.rows, self.bones = rows[order], bones[order]
@@ -82,16 +89,9 @@ class Binding:
         self.present, self.starts = np.unique(self.bones, return_index=True)
         self.ends = np.append(self.starts[1:], len(self.rows))
         E = len(self.rows)
-        self.S = sp.csr_matrix((self.w, (self.rows, np.arange(E))), shape=(len(self.X), E))
+        self.S = sp.csr_matrix((self.w, (self.rows, np.arange(E))), shape=(n, E))
         # [X | N] per entry: one (E_b, 6) @ (6, 6) product poses both
         self.XNe = np.hstack([self.X[self.rows], self.N[self.rows]])
-        # small bindings (contact points): weighted rest data as dense (n, 3B)
-        # matrices, so posing and the gradient are a handful of matrix products
-        n, B = self.W.shape
-        self.dense = n * B <= self.DENSE_LIMIT
-        if self.dense:
-            self.WX = (self.W[:, :, None] * self.X[:, None, :]).reshape(n, 3 * B)
-            self.WN = (self.W[:, :, None] * self.N[:, None, :]).reshape(n, 3 * B)
 
     def __len__(self):
         return len(self.X)
@@ -340,12 +340,11 @@ class Rig:
         K, G = self.skin_matrices(theta, with_generators=True)
         W = bnd.W
         Y, R = self._per_bone(K, bnd.X, bnd.N)
-        P = (W[:, :, None] * Y).sum(axis=1)
-        M = (W[:, :, None] * R).sum(axis=1)
-        C = self._C
-        n, B = W.shape
         WY = W[:, :, None] * Y
         WR = W[:, :, None] * R
+        P, M = WY.sum(axis=1), WR.sum(axis=1)
+        C = self._C
+        n, B = W.shape
         # downstream sums per DOF as one matmul each: (3n, B) @ (B, D)
         Yk = (WY.transpose(0, 2, 1).reshape(3 * n, B) @ C).reshape(n, 3, -1).transpose(2, 0, 1)
         Rk = (WR.transpose(0, 2, 1).reshape(3 * n, B) @ C).reshape(n, 3, -1).transpose(2, 0, 1)
