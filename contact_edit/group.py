@@ -160,3 +160,16 @@ class PatchGroup:
                                  start_dir=st.dirs[off].copy())
             out.append(q)
         return out
+
+
+def transfer_all(patches, target, start, toward, **kwargs):
+    """Transfer one AE patch, or several as one group (their layout kept);
+    every result carries ``pairing`` (source, target) point indices."""
+    if len(patches) == 1:
+        return [patches[0].transfer(target, start, toward, **kwargs)]
+    moved = PatchGroup(patches).transfer(target, start, toward, **kwargs).ungroup()
+    for m in moved:
+        m.reconstruct()
+        ok = np.flatnonzero(~m.hit_boundary)
+        m.pairing = (ok, ok.copy())
+    return moved

@@ -14,6 +14,12 @@ EULER = {"XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX"}
 
 
 # ---------------------------------------------------------------- meshes
+def transform(M, P):
+    """Points (3,) or (n, 3) mapped by the 4x4 affine matrix M."""
+    M = np.asarray(M, float)
+    return np.asarray(P, float) @ M[:3, :3].T + M[:3, 3]
+
+
 def mesh_from_arrays(bpy, name, V, F, smooth=True):
     """New mesh datablock from (V, 3) float and (F, 3) int arrays (bulk
     foreach_set, no Python loops)."""
@@ -69,7 +75,7 @@ def world_arrays(obj, evaluated=False, depsgraph=None):
     else:
         V, F = mesh_arrays(obj.data)
         M = np.array(obj.matrix_world)
-    return V @ M[:3, :3].T + M[:3, 3], F
+    return transform(M, V), F
 
 
 def surface_mesh(obj, rest=True):
@@ -86,8 +92,7 @@ def surface_mesh(obj, rest=True):
 
 # ---------------------------------------------------------------- rigs
 def _check_supported(arm_obj, mesh_obj):
-    if arm_obj is None or arm_obj.type != "ARMATURE":
-        raise ContactEditError("Choose an armature object as the rig")
+    _check_armature(arm_obj)
     if mesh_obj is None or mesh_obj.type != "MESH":
         raise ContactEditError("Choose the skinned mesh of the rig")
     mods = [m for m in mesh_obj.modifiers if m.show_viewport]
@@ -110,7 +115,6 @@ def _check_supported(arm_obj, mesh_obj):
     if mesh_obj.data.shape_keys is not None and len(mesh_obj.data.shape_keys.key_blocks) > 1:
         raise ContactEditError(f"{mesh_obj.name}: shape keys drive the skin; the solver supports "
                                "bone skinning only (apply or remove the shape keys)")
-    _check_armature(arm_obj)
     if mesh_obj.parent is not None and mesh_obj.parent_type not in {"OBJECT", "ARMATURE"}:
         raise ContactEditError(f"{mesh_obj.name}: parent it to the armature object, not to a bone")
 
@@ -181,8 +185,7 @@ def rig_from_blender(arm_obj, mesh_obj, root=None, root_location=True):
     # skin
     me = mesh_obj.data
     V, F = mesh_arrays(me)
-    Mw = to_rest @ np.array(mesh_obj.matrix_world)
-    X = V @ Mw[:3, :3].T + Mw[:3, 3]
+    X = transform(to_rest @ np.array(mesh_obj.matrix_world), V)
     from ..contact_edit.mesh import SurfaceMesh
     try:
         Nrm = SurfaceMesh(X, F).vertex_normals
@@ -385,7 +388,7 @@ def _rest_parts(arm_obj, kin, rig):
         b = kin[0].index(bone)
         V, F = world_arrays(ob, evaluated=True)
         Kinv = np.linalg.inv(K[b])
-        parts.append(Part(V @ Kinv[:3, :3].T + Kinv[:3, 3], F, b))
+        parts.append(Part(transform(Kinv, V), F, b))
     return parts
 
 
@@ -402,7 +405,7 @@ def make_wrapper(bpy, arm_obj, voxel_size, name=None, smooth=2):
     bone, _, _, _ = bind_to_parts(V, parts)
     # the wrapper object sits at the armature's frame
     Ainv = np.linalg.inv(np.array(arm_obj.matrix_world))
-    me = mesh_from_arrays(bpy, name or f"{arm_obj.name}_wrapper", V @ Ainv[:3, :3].T + Ainv[:3, 3], F)
+    me = mesh_from_arrays(bpy, name or f"{arm_obj.name}_wrapper", transform(Ainv, V), F)
     ob = bpy.data.objects.new(me.name, me)
     for coll in arm_obj.users_collection:
         coll.objects.link(ob)
@@ -428,5 +431,4 @@ def rig_from_rigid_parts(arm_obj, wrapper_obj):
     kin, rig = _kinematic_rig(arm_obj, _rest_size(wrapper_obj))
     parts = _rest_parts(arm_obj, kin, rig)
     V, F = mesh_arrays(wrapper_obj.data)
-    Mw = np.array(wrapper_obj.matrix_world)
-    return RigidPartsRig(*kin, np.array(arm_obj.matrix_world), V @ Mw[:3, :3].T + Mw[:3, 3], F, parts)
+    return RigidPartsRig(*kin, np.array(arm_obj.matrix_world), transform(wrapper_obj.matrix_world, V), F, parts)

@@ -51,8 +51,8 @@ def axis_points(obj, item):
 
 
 def _world(obj, P):
-    M = np.array(obj.matrix_world)
-    return P @ M[:3, :3].T + M[:3, 3]
+    from .bridge import transform
+    return transform(obj.matrix_world, P)
 
 
 def overlay_geometry(context):

@@ -14,6 +14,7 @@ from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, Po
 
 from ..contact_edit.errors import ContactEditError
 from . import bridge, patches
+from .reporting import reports_errors
 
 LAST = "contact_edit_last_solution"
 METHOD_ITEMS = [
@@ -64,26 +65,6 @@ class ContactEditGraspSettings(bpy.types.PropertyGroup):
                             description="Contacts from Pose: hand regions this close to the object")
     cutoff: FloatProperty(name="Cutoff", default=0.01, min=0.0, subtype="DISTANCE",
                           description="Contacts from Pose: drop pairs farther than this")
-
-
-def reports_errors(execute):
-    """Operator execute() wrapper: a ContactEditError becomes an ERROR report
-    and CANCELLED (the operator raised before changing anything)."""
-    import functools
-
-    @functools.wraps(execute)
-    def run(self, context):
-        try:
-            return execute(self, context)
-        except ContactEditError as e:
-            self.report({"ERROR"}, str(e))
-            return {"CANCELLED"}
-        except Exception as e:            # a bug: still a report, with what to send us
-            import traceback
-            traceback.print_exc()
-            self.report({"ERROR"}, f"Internal error ({type(e).__name__}: {e}); details in the console")
-            return {"CANCELLED"}
-    return run
 
 
 def _settings(context):

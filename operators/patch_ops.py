@@ -17,7 +17,8 @@ from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, FloatProp
 
 from ..contact_edit.errors import ContactEditError
 from . import patches
-from .grasp_ops import reports_errors
+from .bridge import transform
+from .reporting import reports_errors
 from .interaction import ClickState, DragState, StrokeState, ray_cast
 
 
@@ -38,9 +39,7 @@ def get_object(context, name, what="mesh"):
 def surface_point(obj, co_world):
     """(face, bary) on ``obj``'s surface closest to a world-space point."""
     mesh = patches.surface(obj)
-    M = np.linalg.inv(np.array(obj.matrix_world))
-    p = M[:3, :3] @ np.asarray(co_world, float) + M[:3, 3]
-    f, b = mesh.closest_points([p])
+    f, b = mesh.closest_points([transform(np.linalg.inv(np.array(obj.matrix_world)), co_world)])
     return int(f[0]), b[0]
 
 
@@ -217,9 +216,8 @@ class CONTACTEDIT_OT_paint(bpy.types.Operator):
         from ..contact_edit.ae import AEPatch
         obj = get_object(context, self.object)
         mesh = patches.surface(obj)
-        M = np.linalg.inv(np.array(obj.matrix_world))
-        S = np.array([p.co for p in self.stroke], float).reshape(-1, 3)
-        S = S @ M[:3, :3].T + M[:3, 3]
+        S = transform(np.linalg.inv(np.array(obj.matrix_world)),
+                      np.array([p.co for p in self.stroke], float).reshape(-1, 3))
         if self.mode == "ERASE":
             item = patches.item_at(obj, -1)
             patch = patches.read(obj, item, mesh)
@@ -388,8 +386,7 @@ class CONTACTEDIT_OT_drag(_OnePatch, bpy.types.Operator):
         if event.type == "MOUSEMOVE":
             hit = ray_cast(context, event, obj)
             if hit is not None:
-                M = np.linalg.inv(np.array(obj.matrix_world))
-                preview = self._state.move(M[:3, :3] @ hit + M[:3, 3])
+                preview = self._state.move(transform(np.linalg.inv(np.array(obj.matrix_world)), hit))
                 draw.set_preview(obj, preview)
                 self.location = hit
                 context.area.tag_redraw()
@@ -451,7 +448,7 @@ class CONTACTEDIT_OT_transfer(bpy.types.Operator):
 
     @reports_errors
     def execute(self, context):
-        from ..contact_edit.group import PatchGroup
+        from ..contact_edit.group import transfer_all
         src = get_object(context, self.object)
         tgt = get_object(context, self.target, "target")
         if tgt == src:
@@ -465,15 +462,8 @@ class CONTACTEDIT_OT_transfer(bpy.types.Operator):
         mesh, tmesh = patches.surface(src), patches.surface(tgt)
         core = [patches.read(src, it, mesh) for it in items]
         s, t = surface_point(tgt, self.start), surface_point(tgt, self.toward)
-        kw = dict(mirror=self.mirror, radial_scale=self.radial_scale, axis_scale=self.axis_scale)
-        if len(core) == 1:
-            moved = [core[0].transfer(tmesh, s, t, **kw)]
-        else:
-            moved = PatchGroup(core).transfer(tmesh, s, t, **kw).ungroup()
-            for m, c in zip(moved, core):
-                m.reconstruct()
-                ok = np.flatnonzero(~m.hit_boundary)
-                m.pairing = (ok, ok.copy())
+        moved = transfer_all(core, tmesh, s, t, mirror=self.mirror, radial_scale=self.radial_scale,
+                             axis_scale=self.axis_scale)
         for it, m in zip(items, moved):
             if it.paired_object is not None:
                 patches.unpair(src, it)
@@ -677,7 +667,7 @@ class CONTACTEDIT_OT_apply_preset(bpy.types.Operator):
     def execute(self, context):
         import os
         from ..contact_edit.ae import AEPatch
-        from ..contact_edit.group import PatchGroup
+        from ..contact_edit.group import transfer_all
         obj = get_object(context, self.object)
         path = _preset_path(self.name)
         if not os.path.exists(path):
@@ -692,17 +682,13 @@ class CONTACTEDIT_OT_apply_preset(bpy.types.Operator):
                                        "two transfer clicks (Transfer)")
             core = [AEPatch.from_dict(d, mesh) for d in dicts]
         else:
-            from ..contact_edit.mesh import SurfaceMesh  # noqa: F401  (the saved mesh is not needed)
             src_obj = bpy.data.objects.get(data.get("object", ""))
             if src_obj is None:
                 raise ContactEditError(f"The preset's source mesh {data.get('object')!r} is not in this file")
             smesh = patches.surface(src_obj)
             core = [AEPatch.from_dict(d, smesh) for d in dicts]
-            s, t = surface_point(obj, self.start), surface_point(obj, self.toward)
-            if len(core) == 1:
-                core = [core[0].transfer(mesh, s, t, mirror=self.mirror)]
-            else:
-                core = PatchGroup(core).transfer(mesh, s, t, mirror=self.mirror).ungroup()
+            core = transfer_all(core, mesh, surface_point(obj, self.start), surface_point(obj, self.toward),
+                                mirror=self.mirror)
         for d, p in zip(dicts, core):
             it = patches.new_item(obj, d.get("name", "Patch"))
             patches.write(obj, it, p)

@@ -46,13 +46,15 @@ def surface(obj):
 
 def geometry_updated(depsgraph):
     """depsgraph_update_post: forget meshes whose geometry changed."""
+    import bpy
     for u in depsgraph.updates:
-        if u.is_updated_geometry and getattr(u.id, "type", None) == "MESH":
-            name = u.id.original.data.name if hasattr(u.id, "data") else None
-            for k in [k for k in _SURFACES if k[0] == name]:
-                del _SURFACES[k]
-        elif u.is_updated_geometry and u.id.__class__.__name__ == "Mesh":
-            for k in [k for k in _SURFACES if k[0] == u.id.original.name]:
+        if not u.is_updated_geometry:
+            continue
+        idb = u.id.original
+        if isinstance(idb, bpy.types.Object):
+            idb = idb.data
+        if isinstance(idb, bpy.types.Mesh):
+            for k in [k for k in _SURFACES if k[0] == idb.name]:
                 del _SURFACES[k]
 
 
@@ -230,8 +232,7 @@ def store_pairs(hand_obj, obj, pairs, replace=False):
             if it.paired_object == obj:
                 j, _ = find(obj, it.paired_uid)
                 if j >= 0:
-                    obj.contact_edit.patches[j].paired_object = None
-                    remove(obj, j)
+                    remove(obj, j)              # unpairs the hand's patch too
                 remove(hand_obj, i)
     for p in pairs:
         hp = AEPatch.from_dict(p.hand.to_dict(), hm)      # intrinsic: rebased on object space
