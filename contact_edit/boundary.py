@@ -402,16 +402,9 @@ def _default_root(mesh, region, loop):
 def _resample(p, n):
     """n surface points evenly spaced by arc length along the closed loop
     of ``p``'s boundary points, starting at its first point."""
+    from .polyline import resample
     mesh = p.mesh
-    P = mesh.positions(p.faces, p.bary)
-    Q = np.vstack([P, P[:1]])
-    seg = np.linalg.norm(np.diff(Q, axis=0), axis=1)
-    cum = np.concatenate([[0.0], np.cumsum(seg)])
-    s = np.linspace(0.0, cum[-1], n, endpoint=False)
-    j = np.clip(np.searchsorted(cum, s, side="right") - 1, 0, len(seg) - 1)
-    w = np.where(seg[j] > 0, (s - cum[j]) / np.where(seg[j] > 0, seg[j], 1.0), 0.0)
-    X = Q[j] + w[:, None] * (Q[j + 1] - Q[j])
-    return mesh.closest_points(X)
+    return mesh.closest_points(resample(mesh.positions(p.faces, p.bary), n, closed=True))
 
 
 class BoundaryTrack:

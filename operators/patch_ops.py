@@ -96,18 +96,12 @@ def sample_stroke(mesh, stroke_local, radius, spacing, seed=0):
     """Surface points filling the band of ``radius`` around a stroke
     (object space), about one per spacing^2: (faces, bary)."""
     from scipy.spatial import cKDTree
+    from ..contact_edit.polyline import length, resample
     S = np.asarray(stroke_local, float).reshape(-1, 3)
     if len(S) == 0:
         raise ContactEditError("The stroke is empty: drag over the mesh")
     # resample the stroke polyline by the spacing
-    seg = np.linalg.norm(np.diff(S, axis=0), axis=1) if len(S) > 1 else np.zeros(0)
-    cum = np.concatenate([[0.0], np.cumsum(seg)])
-    n = max(1, int(cum[-1] / max(spacing, 1e-12)) + 1)
-    s = np.linspace(0.0, cum[-1], n)
-    j = np.clip(np.searchsorted(cum, s, side="right") - 1, 0, max(len(seg) - 1, 0))
-    if len(seg):
-        w = np.where(seg[j] > 0, (s - cum[j]) / np.where(seg[j] > 0, seg[j], 1.0), 0.0)
-        S = S[j] + w[:, None] * (S[np.minimum(j + 1, len(S) - 1)] - S[j])
+    S = resample(S, max(1, int(length(S) / max(spacing, 1e-12)) + 1))
     C = mesh.positions(np.arange(mesh.n_faces), np.full((mesh.n_faces, 3), 1 / 3))
     tree = cKDTree(S)
     h = mesh.mean_edge_length
