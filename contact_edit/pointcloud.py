@@ -81,15 +81,5 @@ class PointCloud:
             self._solvers[key] = hit
         return hit
 
-    def normals(self, indices, radius=None):
-        """Unit normals (PCA of the neighbourhood, unoriented) at points."""
-        idx = self.check_points(indices)
-        _, nb = self.tree.query(self.P[idx], k=min(12, self.n_points))
-        out = np.empty((len(idx), 3))
-        for i, ring in enumerate(np.atleast_2d(nb)):
-            Q = self.P[ring] - self.P[ring].mean(axis=0)
-            out[i] = np.linalg.svd(Q, full_matrices=False)[2][-1]
-        return out
-
     def __repr__(self):
         return f"PointCloud({self.n_points} points, spacing {self.spacing:.3g})"

@@ -319,11 +319,6 @@ class SPEPatch(ContactModel):
             report.update(match_distance=gap, reliable_radius=reliable)
         return d.output(ids[j])
 
-    def positions(self):
-        out = self.reconstruct()
-        out = out if isinstance(out, tuple) else (out,)
-        return self.surface.positions(*out)
-
     # ------------------------------------------------------------ operations
     def translate(self, point):
         """Move the origin to ``point`` (a surface point), parallel-transporting

@@ -60,7 +60,7 @@ def overlay_geometry(context):
     [(kind, world points (n,3), rgba)] with kind in points/lines/strip/handle."""
     out = []
     for obj in context.visible_objects:
-        if obj.type != "MESH" or not len(getattr(obj, "contact_edit").patches):
+        if obj.type != "MESH" or not len(obj.contact_edit.patches):
             continue
         data = obj.contact_edit
         for i, item in enumerate(data.patches):

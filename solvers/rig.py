@@ -220,10 +220,6 @@ class Rig:
         K = self.arm_world @ pose @ self.rest_inv @ self.arm_world_inv
         return K, gens
 
-    def bone_matrices(self, theta):
-        """Armature-space pose matrices, as Blender's ``pose_bone.matrix``."""
-        return self._fk(self.check_theta(theta))[0]
-
     # ------------------------------------------------------------ skinning
     def binding(self, faces, bary):
         """:class:`Binding` of surface points (faces, bary) of the rest mesh,
