@@ -398,12 +398,12 @@ class CONTACTEDIT_PT_grasp(bpy.types.Panel):
 
 _classes = (ContactEditGraspSettings, CONTACTEDIT_OT_solve_grasp, CONTACTEDIT_OT_contacts_from_pose,
             CONTACTEDIT_OT_reset_prior, CONTACTEDIT_OT_make_wrapper, CONTACTEDIT_PT_grasp)
+_register_classes, _unregister_classes = bpy.utils.register_classes_factory(_classes)
 _keymaps = []
 
 
 def register():
-    for c in _classes:
-        bpy.utils.register_class(c)
+    _register_classes()
     bpy.types.Scene.contact_edit_grasp = PointerProperty(type=ContactEditGraspSettings)
     kc = bpy.context.window_manager.keyconfigs.addon if bpy.context.window_manager else None
     if kc:
@@ -418,5 +418,4 @@ def unregister():
         km.keymap_items.remove(kmi)
     _keymaps.clear()
     del bpy.types.Scene.contact_edit_grasp
-    for c in reversed(_classes):
-        bpy.utils.unregister_class(c)
+    _unregister_classes()

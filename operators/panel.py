@@ -109,15 +109,14 @@ class CONTACTEDIT_PT_main(bpy.types.Panel):
 
 
 _classes = (ContactEditUISettings, CONTACTEDIT_UL_patches, CONTACTEDIT_PT_main)
+_register_classes, _unregister_classes = bpy.utils.register_classes_factory(_classes)
 
 
 def register():
-    for c in _classes:
-        bpy.utils.register_class(c)
+    _register_classes()
     bpy.types.Scene.contact_edit_ui = PointerProperty(type=ContactEditUISettings)
 
 
 def unregister():
     del bpy.types.Scene.contact_edit_ui
-    for c in reversed(_classes):
-        bpy.utils.unregister_class(c)
+    _unregister_classes()

@@ -738,13 +738,4 @@ _classes = (ContactEditStrokePoint, CONTACTEDIT_OT_patch_from_selection, CONTACT
             CONTACTEDIT_OT_bend, CONTACTEDIT_OT_transfer, CONTACTEDIT_OT_break_pairing, CONTACTEDIT_OT_group,
             CONTACTEDIT_OT_ungroup, CONTACTEDIT_OT_delete_patch, CONTACTEDIT_OT_duplicate_patch,
             CONTACTEDIT_OT_reproject, CONTACTEDIT_OT_save_preset, CONTACTEDIT_OT_apply_preset)
-
-
-def register():
-    for c in _classes:
-        bpy.utils.register_class(c)
-
-
-def unregister():
-    for c in reversed(_classes):
-        bpy.utils.unregister_class(c)
+register, unregister = bpy.utils.register_classes_factory(_classes)

@@ -51,15 +51,14 @@ class ContactEditObjectData(bpy.types.PropertyGroup):
 
 
 _classes = (ContactEditPoint, ContactEditPatch, ContactEditGroup, ContactEditObjectData)
+_register_classes, _unregister_classes = bpy.utils.register_classes_factory(_classes)
 
 
 def register():
-    for c in _classes:
-        bpy.utils.register_class(c)
+    _register_classes()
     bpy.types.Object.contact_edit = PointerProperty(type=ContactEditObjectData)
 
 
 def unregister():
     del bpy.types.Object.contact_edit
-    for c in reversed(_classes):
-        bpy.utils.unregister_class(c)
+    _unregister_classes()

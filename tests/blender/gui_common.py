@@ -7,6 +7,13 @@ import os
 import bpy
 
 
+def state_path(default):
+    """The state file named after '--' on Blender's command line."""
+    import sys
+    args = sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else []
+    return args[0] if args else default
+
+
 def view3d():
     """(window, VIEW_3D area, its WINDOW region) of the first window."""
     win = bpy.context.window_manager.windows[0]

@@ -21,9 +21,8 @@ ROOT = pathlib.Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "scripts"))
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
-from gui_common import save_state, view3d  # noqa: E402
-ARGS = sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else []
-STATE = ARGS[0] if ARGS else "/tmp/ce_gui_state.json"
+from gui_common import save_state, state_path, view3d  # noqa: E402
+STATE = state_path("/tmp/ce_gui_state.json")
 mod = "bl_ext.user_default.contact_edit"
 S = {"phase": "setup", "samples": [], "log": []}
 
