@@ -50,8 +50,9 @@ def main(argv=None):
     load_extension()
     import bpy
     from contact_edit_ext import contact_edit as core
-    from contact_edit_ext.operators import bridge, patches
-    from contact_edit_ext.operators.interaction import DragState
+    from contact_edit_ext.operators import bridge
+    from contact_edit_ext.operators.store import patches
+    from contact_edit_ext.operators.modal import DragState
     from assets.hand import skeleton
     bpy.ops.wm.read_factory_settings(use_empty=True)
     V, F = build_hand(bpy, args.voxel)
@@ -82,10 +83,11 @@ def main(argv=None):
     for i in range(args.events):
         target = a1 - along * 0.001 * (i + 1)
         t0 = time.perf_counter()
-        P = state.move(target)
+        fh, bh = mesh.closest_points(target[None])          # the pick (a ray hit in the viewport)
+        P = mesh.positions(*state.move(fh[0], bh[0]))
         _ = P @ M[:3, :3].T + M[:3, 3]
         ts.append(time.perf_counter() - t0)
-    rows["drag (transport along the mouse path, 1 mm per event)"] = stats(ts)
+    rows["drag (orientation kept along the mouse path, 1 mm per event)"] = stats(ts)
     for name, op in (("rotate (disk step 0.02 rad)", lambda p: p.rotate(0.02)),
                      ("bend (disk step 0.02 rad)", lambda p: p.bend(max(1, p.axis.count // 2), 0.02))):
         p = patch.copy()
@@ -101,7 +103,7 @@ def main(argv=None):
     bpy.context.scene.collection.objects.link(obj)
     from contact_edit_ext import register
     register()
-    from contact_edit_ext.operators.patch_ops import edit
+    from contact_edit_ext.operators.store.patches import edit
     item = patches.new_item(obj, "tip")
     patches.write(obj, item, core.AEPatch.from_points(patches.surface(obj), f, bb))
     ts = []

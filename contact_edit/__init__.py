@@ -3,15 +3,19 @@
 from .errors import ContactEditError
 from .mesh import SurfaceMesh
 from .pointcloud import PointCloud
+from .points import SurfacePoints
 from .axis import Axis
 from .ae import AEPatch
 from .spe import SPEPatch, SPEGroup
 from .boundary import BoundaryPatch, BoundaryTrack
 from .group import PatchGroup
-from .models import OPERATIONS, convert, group
+from .models import OPERATIONS
+from .convert import convert, group
 from .geodesics import trace, shortest_path, log_map, transport, shoot
+from .sampling import near_stroke, sample_band
 from . import tangent
 
 __all__ = ["ContactEditError", "SurfaceMesh", "PointCloud", "Axis", "AEPatch", "SPEPatch",
            "SPEGroup", "BoundaryPatch", "BoundaryTrack", "PatchGroup", "OPERATIONS", "convert",
-           "group", "trace", "shortest_path", "log_map", "transport", "shoot", "tangent"]
+           "group", "trace", "shortest_path", "log_map", "transport", "shoot", "tangent",
+           "SurfacePoints", "sample_band", "near_stroke"]

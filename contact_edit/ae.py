@@ -14,8 +14,9 @@ from scipy.spatial import cKDTree
 from . import tangent
 from .axis import Axis
 from .errors import ContactEditError
-from .geodesics import shoot, shortest_path, trace, _vhm_guess
+from .geodesics import shoot, shortest_path, trace, transport, _vhm_guess
 from .local import LocalSurface
+from .mesh import SurfaceMesh
 from .models import ContactModel, check_dict
 
 SCHEMA_VERSION = 1
@@ -163,7 +164,6 @@ class AEPatch(ContactModel):
     def translate(self, face, bary):
         """Move a_1 to the surface point, parallel-transporting its direction
         along the shortest geodesic (thesis 4.4.4 translation)."""
-        from .geodesics import transport
         f, b = self.mesh.check_points([face], [bary])
         ax = self.axis
         src = (ax.start_face, ax.start_bary)
@@ -173,6 +173,29 @@ class AEPatch(ContactModel):
         nf, nb, nd = transport(self.mesh, src, ax.start_dir, (int(f[0]), b[0]))
         self.axis = ax.copy(start_face=int(nf), start_bary=nb, start_dir=nd)
         return self
+
+    def place(self, face, bary, direction):
+        """Move a_1 to the surface point (face, bary) with its direction set to
+        the 3D vector ``direction`` (mesh frame) projected onto the tangent
+        plane there - no transport, so the patch keeps its orientation however
+        far it jumps (e.g. across the gap between two fingers)."""
+        f, b = self.mesh.check_points([face], [bary])
+        d = np.asarray(direction, float).reshape(-1)
+        size = float(np.linalg.norm(d)) if d.shape == (3,) else 0.0
+        if not (np.isfinite(d).all() and size > 0):
+            raise ContactEditError(f"The direction must be a finite, non-zero 3D vector, got {direction!r}")
+        n = self.mesh.face_normals[tangent.projection_faces(self.mesh, f, b, d[None])[0][0]]
+        if np.linalg.norm(d - (d @ n) * n) < 1e-6 * size:
+            raise ContactEditError("The direction is along the surface normal there: "
+                                   "give a direction along the surface")
+        nf, nb, nd = tangent.project_direction(self.mesh, f, b, d[None])
+        self.axis = self.axis.copy(start_face=int(nf[0]), start_bary=nb[0], start_dir=nd[0])
+        return self
+
+    def start_direction(self):
+        """a_1's direction: a unit 3D vector (mesh frame) in the tangent plane."""
+        d = np.asarray(self.axis.start_dir, float)
+        return d / np.linalg.norm(d)
 
     def rotate(self, angle):
         """Rotate the patch about a_1 by ``angle`` radians (CCW about the normal)."""
@@ -212,7 +235,6 @@ class AEPatch(ContactModel):
         ``radial_scale`` (lambda_s) scales every r, ``axis_scale`` (lambda_a)
         every axis segment.  The result's ``pairing`` = (source, target) indices.
         """
-        from .mesh import SurfaceMesh
         if not isinstance(target, SurfaceMesh):
             raise ContactEditError("Transfer target must be a SurfaceMesh")
         for name, val in (("radial_scale", radial_scale), ("axis_scale", axis_scale)):

@@ -24,7 +24,10 @@ from scipy.sparse.csgraph import breadth_first_order, connected_components, dijk
 
 from . import tangent
 from .errors import ContactEditError
+from .geodesics import log_map, shoot, trace
+from .local import LocalSurface
 from .models import ContactModel, check_dict
+from .polyline import resample
 
 SCHEMA_VERSION = 1
 MODEL = "Boundary"
@@ -232,12 +235,10 @@ class BoundaryPatch(ContactModel):
     # ------------------------------------------------------------ operations
     def _radial(self, faces, bary):
         """(r, theta) of points from the root, theta against the root face's X axis."""
-        from .geodesics import log_map
         X = self.mesh.face_frames[0][self.root[0]]
         return log_map(self.mesh, self.root[0], self.root[1], X, faces, bary, refine=True)
 
     def _exp_root(self, r, theta):
-        from .geodesics import trace
         X = self.mesh.face_frames[0][self.root[0]]
         k = len(r)
         f, b, d = tangent.rotate(self.mesh, np.full(k, self.root[0]), np.repeat(self.root[1][None], k, 0),
@@ -251,8 +252,6 @@ class BoundaryPatch(ContactModel):
         """Move the root to (face, bary): the displacement (a tangent vector at
         the root) is parallel-transported to every boundary point (Vector
         Heat Method) and traced from there (4.2.4 translation)."""
-        from .geodesics import trace
-        from .local import LocalSurface
         mesh = self.mesh
         tf, tb = mesh.check_points([face], [bary])
         r, th = self._radial(tf, tb)
@@ -312,7 +311,6 @@ class BoundaryPatch(ContactModel):
         ``align`` (default) T's loop is first cyclically shifted to the best
         match (least squares about the centroids), for captures whose loops
         start anywhere."""
-        from .geodesics import shoot, trace
         if a.mesh is not b.mesh and a.mesh.fingerprint != b.mesh.fingerprint:
             raise ContactEditError("Interpolation needs two boundary states on the same mesh")
         mesh = a.mesh
@@ -385,7 +383,6 @@ def _default_root(mesh, region, loop):
     that mean peaks at the boundary itself — 4R/pi on a disk's rim against
     R at its centre — so we take the distance to the boundary set, whose
     maximum is the most interior point.)"""
-    from .local import LocalSurface
     full = region[mesh.F].all(axis=1)
     interior = np.zeros(mesh.n_vertices, bool)
     interior[np.unique(mesh.F[full])] = True
@@ -402,7 +399,6 @@ def _default_root(mesh, region, loop):
 def _resample(p, n):
     """n surface points evenly spaced by arc length along the closed loop
     of ``p``'s boundary points, starting at its first point."""
-    from .polyline import resample
     mesh = p.mesh
     return mesh.closest_points(resample(mesh.positions(p.faces, p.bary), n, closed=True))
 

@@ -15,6 +15,7 @@ import numpy as np
 
 from . import tangent
 from .errors import ContactEditError
+from .local import LocalSurface
 from scipy.sparse.csgraph import dijkstra
 
 
@@ -263,7 +264,6 @@ def log_map(mesh, src_face, src_bary, ref_dir, faces, bary, refine=True, local=N
     exp(log p) = p to ~1e-9 h.  The VHM runs on a local submesh (``local``, or
     one built with ``radius``, default: reach every target + 4 h).
     """
-    from .local import LocalSurface
     faces, bary = mesh.check_points(faces, bary)
     sf = np.array([int(src_face)])
     sb = np.asarray(src_bary, float).reshape(1, 3)
@@ -326,7 +326,6 @@ def shortest_path(mesh, a, b, tol=0.05):
     gives the guess; Newton shooting from a makes it end exactly at b, and the
     final trace gives the edge crossings.
     """
-    from .local import LocalSurface
     fa, ba = mesh.check_points([a[0]], [a[1]])
     fb, bb = mesh.check_points([b[0]], [b[1]])
     comp = mesh.components
@@ -374,6 +373,8 @@ def shortest_path(mesh, a, b, tol=0.05):
         if err2[0] < err[0]:
             r, th, err = r2, th2, err2
     if err[0] > tol * h:
+        r, th, err = _sweep(mesh, sf, sb, sd, fb, bb, r0, (r, th, err))
+    if err[0] > tol * h:
         raise ContactEditError(
             f"Could not trace a geodesic between the points (missed by {err[0] / h:.2f} edge lengths)")
     f0, b0, d0 = tangent.rotate(mesh, sf, sb, sd, th)
@@ -381,6 +382,23 @@ def shortest_path(mesh, a, b, tol=0.05):
     pts, segf = res.paths[0]
     return GeodesicPath(pts, segf, float(res.length[0]), (int(f0[0]), b0[0], d0[0]),
                         res.dirs[0], int(res.faces[0]), float(err[0]))
+
+
+def _sweep(mesh, sf, sb, sd, fb, bb, r0, best, angles=(0.15, 0.35, 0.7, 1.2)):
+    """Shoot from a fan of start angles around the guess (both sides) and
+    from 0.8 / 1.2 x its length: the shot that lands closest.  For the pairs
+    one Newton shot from the flip-path direction misses (saddles, coarse or
+    strongly curved meshes)."""
+    th0 = np.concatenate([[a, -a] for a in angles] + [[0.0, 0.0]])
+    rr = np.full(len(th0), float(r0))
+    rr[-2:] *= (0.8, 1.2)
+    k = len(th0)
+    r, th, err = shoot(mesh, np.repeat(sf, k), np.repeat(sb, k, axis=0), np.repeat(sd, k, axis=0),
+                       np.repeat(fb, k), np.repeat(bb, k, axis=0), rr, th0)
+    j = int(np.argmin(err))
+    if err[j] < best[2][0]:
+        return r[j:j + 1], th[j:j + 1], err[j:j + 1]
+    return best
 
 
 def transport(mesh, src, direction, dst):
@@ -401,7 +419,6 @@ def transport(mesh, src, direction, dst):
 
 def _waypoints(mesh, a, b, legs=10):
     """Surface points along the edge-flip geodesic a -> b (a and b included)."""
-    from .local import LocalSurface
     fa, ba = mesh.check_points([a[0]], [a[1]])
     fb, bb = mesh.check_points([b[0]], [b[1]])
     va, vb = mesh.nearest_vertices(fa, ba)[0], mesh.nearest_vertices(fb, bb)[0]

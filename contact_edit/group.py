@@ -12,21 +12,26 @@ import numpy as np
 
 from . import tangent
 from .ae import AEPatch
-from .axis import Axis
+from .axis import Axis, AxisState
 from .errors import ContactEditError
-from .geodesics import shortest_path
+from .geodesics import shortest_path, _waypoints
 
 
 def _link(mesh, a, b):
     """Geodesic legs from a to b: one shortest geodesic, or - when one shot
     cannot hit b (long paths over saddles, e.g. finger to finger) - short
     legs through waypoints of the edge-flip geodesic."""
-    from .geodesics import _waypoints
     try:
         return [shortest_path(mesh, a, b)]
-    except ContactEditError:
-        pts = _waypoints(mesh, a, b)
-        return [shortest_path(mesh, x, y, tol=0.25) for x, y in zip(pts[:-1], pts[1:])]
+    except ContactEditError as e:
+        first = e
+    for legs in (10, 7, 13, 17):         # a leg ending in a saddle's shadow: other waypoints
+        pts = _waypoints(mesh, a, b, legs=legs)
+        try:
+            return [shortest_path(mesh, x, y, tol=0.25) for x, y in zip(pts[:-1], pts[1:])]
+        except ContactEditError:
+            continue
+    raise first
 
 
 class PatchGroup:
@@ -88,6 +93,16 @@ class PatchGroup:
         self._edited = True
         return self
 
+    def place(self, face, bary, direction):
+        """Move the group's a_1 to (face, bary), its direction set from the 3D
+        vector ``direction`` (see :meth:`AEPatch.place`)."""
+        self.axis = self._proxy().place(face, bary, direction).axis
+        self._edited = True
+        return self
+
+    def start_direction(self):
+        return self._proxy().start_direction()
+
     def rotate(self, angle):
         self.axis = self._proxy().rotate(angle).axis
         self._edited = True
@@ -136,7 +151,6 @@ class PatchGroup:
         """A member's slice of the combined walk.  Its last point carries the
         combined *outgoing* direction (toward the next member); the member's
         reference there is the incoming one, so undo the joint's turning."""
-        from .axis import AxisState
         sl = slice(off, off + count)
         faces, bary, dirs = st.faces[sl].copy(), st.bary[sl].copy(), st.dirs[sl].copy()
         last = off + count - 1

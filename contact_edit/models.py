@@ -4,8 +4,8 @@
 ``OPERATIONS`` is the operation matrix of §4.2.4, §4.3.4 and §4.4.4: which
 model supports which operation.  Every patch class derives from
 :class:`ContactModel`, whose default for an operation a model does not
-support raises a ContactEditError naming the models that do.  ``convert``
-goes through surface points: any model -> points -> any model.
+support raises a ContactEditError naming the models that do.  Grouping and
+conversion between the models live in :mod:`.convert`.
 """
 from .errors import ContactEditError
 
@@ -66,35 +66,3 @@ def check_dict(d, model, schema, surface, key="mesh"):
             f"Patch '{d.get('name', '?')}' was made on a different mesh topology "
             f"({d[key]}, this one is {surface.fingerprint}): re-project or transfer it")
 
-
-def group(patches, **kwargs):
-    """Hierarchical composition of patches of one model (SPE or AE)."""
-    from .ae import AEPatch
-    from .group import PatchGroup
-    from .spe import SPEPatch, SPEGroup
-    if not patches:
-        raise ContactEditError("Select at least one patch to group")
-    kinds = {type(p) for p in patches}
-    if len(kinds) > 1:
-        raise ContactEditError("A group holds patches of one model; convert them first")
-    p0 = patches[0]
-    if isinstance(p0, AEPatch):
-        return PatchGroup(list(patches), **kwargs)
-    if isinstance(p0, SPEPatch):
-        return SPEGroup(p0, list(patches[1:]))
-    raise unsupported(getattr(p0, "MODEL", type(p0).__name__), "group")
-
-
-def convert(patch, model, **kwargs):
-    """A patch of another model holding the same contact points:
-    ``patch.reconstruct()`` packed by ``model`` ('AE', 'SPE', 'Boundary');
-    keyword arguments go to that model's ``from_points``."""
-    from .ae import AEPatch
-    from .boundary import BoundaryPatch
-    from .spe import SPEPatch
-    classes = {"AE": AEPatch, "SPE": SPEPatch, "Boundary": BoundaryPatch}
-    if model not in classes:
-        raise ContactEditError(f"Unknown contact model {model!r}: choose AE, SPE or Boundary")
-    pts = patch.reconstruct()
-    pts = pts if isinstance(pts, tuple) else (pts,)
-    return classes[model].from_points(patch.surface, *pts, name=patch.name, **kwargs)

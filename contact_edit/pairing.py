@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .ae import AEPatch
 from .errors import ContactEditError
 
 
@@ -109,7 +110,6 @@ class ContactPair:
 
     @classmethod
     def from_dict(cls, d, hand_mesh, object_mesh):
-        from .ae import AEPatch
         return cls(d["name"], AEPatch.from_dict(d["hand"], hand_mesh),
                    AEPatch.from_dict(d["object"], object_mesh), tuple(d["pairing"]),
                    float(d.get("weight", 1.0)))

@@ -23,6 +23,9 @@ from scipy.spatial import cKDTree
 
 from . import tangent
 from .errors import ContactEditError
+from .geodesics import shortest_path, trace, transport, _vhm_guess
+from .local import LocalSurface
+from .mesh import SurfaceMesh
 from .models import ContactModel, check_dict
 from .pointcloud import PointCloud
 
@@ -68,7 +71,6 @@ class _MeshDomain(_Domain):
 
     def direction_toward(self, p, q):
         """Initial direction of the geodesic p -> q (3D tangent at p)."""
-        from .geodesics import shortest_path
         path = shortest_path(self.s, p, q)
         # the traceable direction may live in a neighbouring face: project it
         return self.project(p, path.start_dir[2])
@@ -80,7 +82,6 @@ class _MeshDomain(_Domain):
         return tangent.project_direction(self.s, sf, sb, np.asarray(ref, float)[None])
 
     def _local(self, v, radius):
-        from .local import LocalSurface
         key = ("spe_local", int(v), round(radius / self.h))
         cache = self.s._cache
         if key not in cache:
@@ -92,7 +93,6 @@ class _MeshDomain(_Domain):
     def coords(self, origin, ref, radius):
         """(candidate surface points (faces, bary), their vertex ids, coords
         (n, 2), geodesic distance (n,)) of every vertex within ``radius``."""
-        from .geodesics import _vhm_guess
         mesh = self.s
         f_, b_, d_ = self._src(origin, ref)
         v = int(mesh.nearest_vertices(f_, b_)[0])
@@ -106,26 +106,22 @@ class _MeshDomain(_Domain):
     def log(self, origin, ref, points):
         """(r, theta) of surface points (faces, bary) from origin (VHM, the
         same map the reconstruction searches)."""
-        from .geodesics import _vhm_guess
         faces, bary = points
         f_, b_, d_ = self._src(origin, ref)
         v = int(self.s.nearest_vertices(f_, b_)[0])
         far = float(np.linalg.norm(self.s.positions(faces, bary) - self.xyz(origin), axis=1).max(initial=0.0))
         local = self._local(v, 2.0 * far + 4 * self.h)
         if not local.contains_faces(faces).all():
-            from .local import LocalSurface
             local = LocalSurface(self.s, np.concatenate([[v], self.s.nearest_vertices(faces, bary)]),
                                  4 * self.h)
         return _vhm_guess(self.s, local, v, f_, b_, d_, faces, bary)
 
     def transport(self, src, ref, dst):
-        from .geodesics import transport
         f, b, d = transport(self.s, src, ref, dst)
         return self.project(dst, d)
 
     def along(self, a, b, t):
         """Surface point at fraction t of the geodesic a -> b."""
-        from .geodesics import shortest_path, trace
         path = shortest_path(self.s, a, b)
         f0, b0, d0 = path.start_dir
         res = trace(self.s, [f0], b0[None], d0[None], [t * path.length])
@@ -221,7 +217,6 @@ class _CloudDomain(_Domain):
 
 
 def _domain(surface):
-    from .mesh import SurfaceMesh
     if isinstance(surface, SurfaceMesh):
         return _MeshDomain(surface)
     if isinstance(surface, PointCloud):

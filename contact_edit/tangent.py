@@ -251,20 +251,28 @@ def signed_angle(mesh, faces_a, bary, dirs_a, faces_b, dirs_b):
 def project_direction(mesh, faces, bary, vec):
     """Project 3D vectors onto the tangent planes at points; return a traceable
     (faces', bary', dirs') triple (the chart picks the face it points into)."""
+    faces, bary = projection_faces(mesh, faces, bary, vec)
+    t = np.asarray(vec, float)
+    N = mesh.face_normals[faces]
+    t = _unit(t - np.einsum("ij,ij->i", t, N)[:, None] * N)
+    return chart_direction(mesh, faces, bary, chart_angle(mesh, faces, bary, t))
+
+
+def projection_faces(mesh, faces, bary, vec):
+    """(faces', bary') of the faces whose planes :func:`project_direction`
+    projects ``vec`` into: the point's own face, or at a vertex the fan face
+    whose corner wedge holds the vector."""
     faces = np.asarray(faces, np.int64).copy()
     bary = np.asarray(bary, float).copy()
     t = np.asarray(vec, float)
     kind, elem = classify(bary)
-    # at a vertex, express the vector in the fan face whose corner wedge contains it
     for i in np.flatnonzero(kind == 2):
         v = int(mesh.F[faces[i], elem[i]])
         f, c = _wedge_face(mesh, v, t[i])
         faces[i] = f
         bary[i] = 0.0
         bary[i, c] = 1.0
-    N = mesh.face_normals[faces]
-    t = _unit(t - np.einsum("ij,ij->i", t, N)[:, None] * N)
-    return chart_direction(mesh, faces, bary, chart_angle(mesh, faces, bary, t))
+    return faces, bary
 
 
 def _wedge_face(mesh, v, vec):

@@ -1,23 +1,28 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Everything that imports bpy: storage, operators, gizmos, drawing, panels."""
+"""Everything that imports bpy, by feature: ``store`` (the data in the
+.blend and its only writer), ``bridge`` (Blender data <-> numpy), ``patches``
+and ``grasp`` (operators), ``ui`` (panels, tools, gizmos, overlays, keymap),
+``modal`` (the interactive tools' state machines)."""
 import bpy
 from bpy.app.handlers import persistent
 
-from . import draw, gizmos, grasp_ops, panel, patch_ops, patches, props, tools
+from . import grasp, patches, ui
+from .bridge import surfaces
+from .store import props
 
-_modules = (props, panel, grasp_ops, patch_ops, tools, draw, gizmos)   # tools after their operators
+_modules = (props, *grasp.modules, *patches.modules, *ui.modules)
 
 
 @persistent
 def _geometry_updated(scene, depsgraph):
-    patches.geometry_updated(depsgraph)
+    surfaces.geometry_updated(depsgraph)
 
 
 @persistent
 def _drop_caches(*_args):
     """Numpy caches of Blender data are rebuilt after undo and file loads."""
-    patches.clear_cache()
-    draw._axis_cache.clear()
+    surfaces.clear_cache()
+    ui.overlay.clear_cache()
 
 
 def register():

@@ -4,8 +4,11 @@ from ..contact_edit.errors import ContactEditError
 
 
 def reports_errors(execute):
-    """Operator execute() wrapper: a ContactEditError becomes an ERROR report
-    and CANCELLED (the operator raised before changing anything)."""
+    """Operator execute() wrapper: a ContactEditError becomes a report and
+    CANCELLED (the operator raised before changing anything).  Batch runs
+    get an ERROR (a RuntimeError in scripts); at the end of an interactive
+    tool (``self._interactive``) it is a WARNING in the status bar, since an
+    ERROR pops up under the mouse and swallows the next shortcut."""
     import functools
 
     @functools.wraps(execute)
@@ -13,7 +16,7 @@ def reports_errors(execute):
         try:
             return execute(self, context)
         except ContactEditError as e:
-            self.report({"ERROR"}, str(e))
+            self.report({"WARNING"} if getattr(self, "_interactive", False) else {"ERROR"}, str(e))
             return {"CANCELLED"}
         except Exception as e:            # a bug: still a report, with what to send us
             import traceback

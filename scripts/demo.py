@@ -45,7 +45,8 @@ def main(argv=None):
     from contact_edit_ext import register
     register()                        # the patch storage (PropertyGroups) and operators
     from contact_edit_ext.contact_edit.pairing import gather
-    from contact_edit_ext.operators import bridge, patches
+    from contact_edit_ext.operators import bridge
+    from contact_edit_ext.operators.store import patches
     from contact_edit_ext.solvers import grasp, quality
     from assets.contacts import default_mug_pairs
 

@@ -10,10 +10,11 @@ import numpy as np
 from ..contact_edit.ae import AEPatch
 from ..contact_edit.errors import ContactEditError
 from ..contact_edit.pairing import ContactPair, inside, pair_by_rays
+from .defaults import CONTACTS
 
 
-def contacts_from_pose(rig, theta, hand_mesh, object_mesh, distance=0.005, cutoff=0.01,
-                       min_points=12):
+def contacts_from_pose(rig, theta, hand_mesh, object_mesh, distance=CONTACTS.distance,
+                       cutoff=CONTACTS.cutoff, min_points=CONTACTS.min_points):
     """Paired patches where the posed hand is within ``distance`` of the object.
 
     ``hand_mesh``: the rig's rest skin as a SurfaceMesh (patches live there);

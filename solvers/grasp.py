@@ -13,10 +13,12 @@ rotation DOFs in radians (s_j = 1), location DOFs in units of u (s_j = u).
 Default weights (Table 5.1, area contacts): lambda_d = 1, lambda_n = 1,
 lambda_p = 10.
 
-NLopt specifics (DESIGN.md 5): the objective is scaled by 1/f(theta0), the
+NLopt specifics: the objective is scaled by 1/f(theta0), the
 gradient is written in place, exceptions in the objective are stored and
 re-raised, the best point is tracked by us, and BOBYQA's steps are clipped
-into the bounds.
+into the bounds (SLSQP quits after one evaluation when f(theta0) is large;
+an exception in the callback becomes a generic NLopt failure; force_stop
+and roundoff raise; BOBYQA may step outside the bounds).
 """
 import time
 from dataclasses import dataclass, field
@@ -24,8 +26,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..contact_edit.errors import ContactEditError
+from .defaults import GRASP
 
-DEFAULT_WEIGHTS = {"distance": 1.0, "normal": 1.0, "prior": 10.0}
+DEFAULT_WEIGHTS = {"distance": GRASP.weight_distance, "normal": GRASP.weight_normal,
+                   "prior": GRASP.weight_prior}
 METHODS = ("LD_SLSQP", "LD_LBFGS", "LD_MMA", "LN_BOBYQA", "LM")
 
 
@@ -195,9 +199,35 @@ class GraspObjective:
         return self._res(th, P, U), J
 
 
+@dataclass
+class SolveRequest:
+    """Everything one grasp solve needs (the arguments of :func:`solve`),
+    gathered once — e.g. from Blender by the Solve Grasp operator — and run
+    in a batch job or on the modal operator's worker thread."""
+    rig: object
+    hand_faces: np.ndarray
+    hand_bary: np.ndarray
+    target_xyz: np.ndarray
+    target_normals: np.ndarray
+    theta0: np.ndarray = None
+    prior: np.ndarray = None
+    weights: dict = None
+    locked: object = None
+    method: str = GRASP.method
+    max_iter: int = GRASP.max_iter
+    length_unit: float = GRASP.length_unit
+
+    def kwargs(self):
+        return {f: getattr(self, f) for f in self.__dataclass_fields__}
+
+    def solve(self, **extra):
+        """:func:`solve` with these arguments (``extra``: callback, stop_flag...)."""
+        return solve(**self.kwargs(), **extra)
+
+
 def solve(rig, hand_faces, hand_bary, target_xyz, target_normals, theta0=None, prior=None,
-          weights=None, locked=None, method="LD_SLSQP", max_iter=500, callback=None,
-          length_unit=0.01, gradient="analytic", fd_step=1e-6, ftol_rel=1e-10, xtol_rel=1e-9,
+          weights=None, locked=None, method=GRASP.method, max_iter=GRASP.max_iter, callback=None,
+          length_unit=GRASP.length_unit, gradient="analytic", fd_step=1e-6, ftol_rel=1e-10, xtol_rel=1e-9,
           stop_flag=None):
     """Pose the rig so its contact points meet their targets (Eq. 5.1).
 

@@ -10,12 +10,12 @@ builds one from an armature and its skinned mesh.  Frames and units:
 * skin positions/normals are given and returned in **world space** (scene
   units); theta holds radians for rotation DOFs, scene units for locations.
 
-FK (DESIGN.md 5): ``pose_b = pose_parent @ rest_parent^-1 @ rest_b @ basis_b``
+FK (Blender's): ``pose_b = pose_parent @ rest_parent^-1 @ rest_b @ basis_b``
 with ``basis = T(loc) @ R(rot) @ S(scale)``; the skinning matrix of bone b is
 ``arm_world @ pose_b @ rest_b^-1 @ arm_world^-1``.
 """
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -62,6 +62,34 @@ class Dof:
     kind: str
     axis: int
     name: str
+
+
+@dataclass
+class Skeleton:
+    """The kinematic part of a rig as read from an armature, parents first:
+    bone ``names``, ``parent`` indices (-1 none), ``rest`` (B, 4, 4)
+    armature-space rest matrices, Euler ``order`` per bone, the pose
+    channels at read time (``loc0``, ``rot0`` radians, ``scale0``), the
+    ``dofs`` with their ``lower``/``upper`` bounds and ``rest_theta``."""
+    names: list
+    parent: list
+    rest: np.ndarray
+    order: list
+    loc0: list
+    rot0: list
+    scale0: list
+    dofs: list
+    lower: list
+    upper: list
+    rest_theta: list
+
+    def values(self):
+        """The fields in order: the leading arguments of :class:`Rig`."""
+        return tuple(getattr(self, f.name) for f in fields(self))
+
+    def rig(self, arm_world, X, N, weights, faces=None):
+        """A :class:`Rig` with this skeleton and an LBS skin (world space)."""
+        return Rig(*self.values(), arm_world, X, N, weights, faces=faces)
 
 
 class Binding:

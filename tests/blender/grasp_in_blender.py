@@ -20,7 +20,7 @@ bpy.ops.wm.read_factory_settings(use_empty=True)      # (this resets add-ons: en
 addon_utils.enable(mod, default_set=True)
 import importlib  # noqa: E402
 bridge = importlib.import_module(mod + ".operators.bridge")
-patches = importlib.import_module(mod + ".operators.patches")
+patches = importlib.import_module(mod + ".operators.store.patches")
 import nlopt  # noqa: E402
 out["nlopt"] = nlopt.__file__
 

@@ -48,7 +48,7 @@ def modal_running():
 def setup():
     addon_utils.enable(mod, default_set=True)
     import importlib
-    patches = importlib.import_module(mod + ".operators.patches")
+    patches = importlib.import_module(mod + ".operators.store.patches")
     from extpath import load_extension
     load_extension()
     from contact_edit_ext import contact_edit as core

@@ -102,7 +102,7 @@ def answered():
 def setup():
     addon_utils.enable(MOD, default_set=True)
     import importlib
-    CTX["patches"] = importlib.import_module(MOD + ".operators.patches")
+    CTX["patches"] = importlib.import_module(MOD + ".operators.store.patches")
     from extpath import load_extension
     load_extension()
     from contact_edit_ext import contact_edit as core

@@ -16,8 +16,8 @@ ROOT = pathlib.Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
 from contact_edit_ext import register, unregister                      # noqa: E402
-from contact_edit_ext.operators import patches                         # noqa: E402
-from contact_edit_ext.operators.interaction import ClickState, DragState, StrokeState  # noqa: E402
+from contact_edit_ext.operators.store import patches                   # noqa: E402
+from contact_edit_ext.operators.modal import ClickState, DragState, StrokeState  # noqa: E402
 
 SCENE = ROOT / "assets" / "default_scene.blend"
 ops = None
@@ -187,8 +187,8 @@ def test_transfer_pairs_break_group_delete_duplicate(scene):
 
 
 def test_presets_same_mesh_and_by_transfer(scene, tmp_path, monkeypatch):
-    from contact_edit_ext.operators import patch_ops
-    monkeypatch.setattr(patch_ops, "preset_dir", lambda: str(tmp_path))
+    from contact_edit_ext.operators.store import presets
+    monkeypatch.setattr(presets, "preset_dir", lambda: str(tmp_path))
     hand, mug = scene
     paint(hand, pad_stroke("index.03"))
     paint(hand, pad_stroke("middle.03"))
@@ -272,22 +272,34 @@ def test_topology_change_asks_for_reproject():
 
 def test_modal_state_machines_without_a_window(scene):
     s = StrokeState(spacing=0.01)
-    assert not s.move((0, 0, 0))
     s.press((0, 0, 0))
     assert not s.move((0.004, 0, 0)) and s.move((0.012, 0, 0)) and s.move((0.03, 0, 0))
     assert len(s.release()) == 3 and not s.active
     s.cancel()
     assert s.cancelled and s.points == []
-    c = ClickState(2)
-    assert not c.click((0, 0, 1)) and c.click((0, 0, 2)) and c.done
+    hand, mug = scene
+
+    class Hit:
+        def __init__(self, ob, world):
+            self.object, self.world = ob, world
+    c = ClickState(2, hand.name)
+    assert c.click(Hit(hand, (0, 0, 1))) == ("more", None)
+    assert c.click(Hit(hand, (0, 0, 2))) == ("done", None) and c.done
     assert c.points == [(0.0, 0.0, 1.0), (0.0, 0.0, 2.0)]
-    hand, _ = scene
+    t = ClickState(2, hand.name, other=True)
+    status, msg = t.click(None)                       # a click on empty space says why
+    assert status == "miss" and "Nothing under the mouse" in msg
+    status, msg = t.click(Hit(hand, (0, 0, 1)))       # ...and so does one on the source itself
+    assert status == "wrong" and hand.name in msg and not t.points
+    assert t.click(Hit(mug, (0, 0, 1)))[0] == "more" and t.click(Hit(mug, (0, 0, 2)))[0] == "done"
+    assert t.target == mug.name
     paint(hand, pad_stroke())
     item, p = stored(hand)
-    d = DragState(p)
-    M = np.linalg.inv(np.array(hand.matrix_world))
+    d = DragState(p.copy())
     dst = pad_stroke("middle.03")[2]
-    preview = d.move(M[:3, :3] @ dst + M[:3, 3])
+    f, b = patches.surface(hand).closest_points(dst[None])
+    pf, pb = d.move(f[0], b[0])
+    preview = p.mesh.positions(pf, pb)
     assert d.moved and len(preview) == p.count
     assert np.linalg.norm(preview.mean(axis=0) - patches.positions(item).mean(axis=0)) > 0.005
     back = d.cancel()
@@ -296,7 +308,7 @@ def test_modal_state_machines_without_a_window(scene):
 
 
 def test_overlay_geometry_is_computed_without_a_gpu(scene):
-    from contact_edit_ext.operators import draw
+    from contact_edit_ext.operators.ui import overlay as draw
     hand, mug = scene
     paint(hand, pad_stroke())
     loc = np.array(mug.location)

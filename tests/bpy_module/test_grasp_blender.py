@@ -17,7 +17,8 @@ sys.path.insert(0, str(ROOT))
 from contact_edit_ext import register, unregister          # noqa: E402
 from contact_edit_ext.contact_edit import ContactEditError   # noqa: E402
 from contact_edit_ext.contact_edit.pairing import gather   # noqa: E402
-from contact_edit_ext.operators import bridge, patches      # noqa: E402
+from contact_edit_ext.operators import bridge                  # noqa: E402
+from contact_edit_ext.operators.store import patches      # noqa: E402
 from contact_edit_ext.solvers import grasp                  # noqa: E402
 
 SCENE = ROOT / "assets" / "default_scene.blend"

@@ -1,27 +1,39 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """The rotate disk at a_1 and bend disks at intermediate axis points
-(thesis 5.3.2).  A dial's radius is the disk size: a larger disk turns the
-same mouse motion into a finer rotation.  Dragging a dial rotates (bends)
-the patch live; an undo step is pushed once the dial rests."""
+(thesis 5.3.2), on the posed surface the artist sees.  The disks are sized
+to the patch (its radius around the axis, times the Disk Size setting; a
+larger disk turns the same mouse motion into a finer rotation), grab only
+on their ring, and are hidden while the Paint Contact tool is active so a
+stroke over a patch paints.  Dragging a dial rotates (bends) the patch
+live; an undo step is pushed once the dial rests."""
 import bpy
 import numpy as np
 
-from . import patches
+from ..store import patches
+from .overlay import PAINT_TOOL, active_tool
 
 _pending = {"undo": None}
 
 
 def _frame(obj, P, N, radius):
-    """World matrix of a disk of ``radius`` at P facing N (object space)."""
+    """World matrix of a disk of ``radius`` (world units) at P facing N
+    (object space)."""
     from mathutils import Matrix, Vector
     n = Vector(tuple(N)).normalized()
     t = n.orthogonal().normalized()
     b = n.cross(t)
-    M = Matrix(((t.x * radius, b.x * radius, n.x * radius, P[0]),
-                (t.y * radius, b.y * radius, n.y * radius, P[1]),
-                (t.z * radius, b.z * radius, n.z * radius, P[2]),
-                (0.0, 0.0, 0.0, 1.0)))
-    return obj.matrix_world @ M
+    W = obj.matrix_world
+    p = W @ Vector(tuple(P))
+    t, b, n = ((W.to_3x3() @ v).normalized() * radius for v in (t, b, n))
+    return Matrix(((t.x, b.x, n.x, p.x), (t.y, b.y, n.y, p.y), (t.z, b.z, n.z, p.z), (0.0, 0.0, 0.0, 1.0)))
+
+
+def disk_radius(patch, disk_size, scale=1.0):
+    """World radius of the rotate disk: the patch's radius around its axis
+    (at least 2 edge lengths), times the Disk Size setting."""
+    h = patch.mesh.mean_edge_length
+    r = float(np.max(patch.point_r)) if patch.count else 0.0
+    return max(r, 2 * h) * scale * disk_size
 
 
 def _push_undo_later(label):
@@ -49,16 +61,16 @@ class CONTACTEDIT_GGT_patch(bpy.types.GizmoGroup):
         ob = context.active_object
         s = getattr(context.scene, "contact_edit_ui", None)
         return (ob is not None and ob.type == "MESH" and len(ob.contact_edit.patches) > 0
-                and s is not None and s.show_disks)
+                and s is not None and s.show_disks and active_tool(context) != PAINT_TOOL)
 
     def _state(self, context):
+        from ..bridge.surfaces import PosedSurface
         ob = context.active_object
         item = patches.item_at(ob, -1)
         p = patches.read(ob, item)
         st = p.axis_state()
-        P = p.mesh.positions(st.faces, st.bary)
-        N = p.mesh.normals(st.faces, st.bary)
-        return ob, item, p, P, N
+        posed = PosedSurface(ob)
+        return ob, item, p, posed.positions(st.faces, st.bary), posed.face_normals(st.faces), posed.scale
 
     def setup(self, context):
         self.rot = self.gizmos.new("GIZMO_GT_dial_3d")
@@ -75,9 +87,8 @@ class CONTACTEDIT_GGT_patch(bpy.types.GizmoGroup):
             delta = value - self._angle
             self._angle = value
             ob = context.active_object
-            from .patch_ops import edit
             try:
-                edit(ob, -1, lambda p: p.rotate(delta * self._fine(context)))
+                patches.edit(ob, -1, lambda p: p.rotate(delta * self._fine(context)))
                 _push_undo_later("Rotate Patch")
             except Exception as e:       # shown in the status bar, never a traceback
                 context.workspace.status_text_set(f"Rotate: {e}")
@@ -90,12 +101,10 @@ class CONTACTEDIT_GGT_patch(bpy.types.GizmoGroup):
 
     def refresh(self, context):
         try:
-            ob, item, p, P, N = self._state(context)
+            ob, item, p, P, N, s = self._state(context)
         except Exception:          # a stale patch shows no disks (the panel says why)
             return
-        size = context.scene.contact_edit_ui.disk_size
-        h = p.mesh.mean_edge_length
-        scale = max(8 * h, 0.004) * size
+        scale = disk_radius(p, context.scene.contact_edit_ui.disk_size, s)
         self.rot.matrix_basis = _frame(ob, P[0], N[0], scale)
         self.rot.scale_basis = 1.0
         m = len(P)
@@ -123,9 +132,8 @@ class CONTACTEDIT_GGT_patch(bpy.types.GizmoGroup):
                 def set_(value):
                     delta = value - st[0]
                     st[0] = value
-                    from .patch_ops import edit
                     try:
-                        edit(context.active_object, -1, lambda q: q.bend(st[1], delta * self._fine(context)))
+                        patches.edit(context.active_object, -1, lambda q: q.bend(st[1], delta * self._fine(context)))
                         _push_undo_later("Bend Patch")
                     except Exception as e:
                         context.workspace.status_text_set(f"Bend: {e}")

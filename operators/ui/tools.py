@@ -1,6 +1,7 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Toolbar tools (Paint Contact, Transfer Contacts) and the add-on keymap
-(editable in Preferences > Keymap; listed in docs/artist_tools.md)."""
+"""Toolbar tools: Paint Contact (its header shows the brush Radius and
+Spacing the stroke uses; a circle of that radius follows the mouse) and
+Transfer Contacts."""
 import bpy
 
 
@@ -9,7 +10,7 @@ class CONTACTEDIT_TOOL_paint(bpy.types.WorkSpaceTool):
     bl_context_mode = "OBJECT"
     bl_idname = "contact_edit.paint_tool"
     bl_label = "Paint Contact"
-    bl_description = "Drag on the mesh to paint contact points (Shift: erase, Ctrl: add to the active patch)"
+    bl_description = "Drag on the mesh to paint contact points, click for a dab (Shift: erase, Ctrl: add)"
     bl_icon = "brush.paint_vertex.replace"
     bl_keymap = (
         ("contact_edit.paint", {"type": "LEFTMOUSE", "value": "PRESS"}, {"properties": [("mode", "NEW")]}),
@@ -36,27 +37,15 @@ class CONTACTEDIT_TOOL_transfer(bpy.types.WorkSpaceTool):
 
 
 _tools = (CONTACTEDIT_TOOL_paint, CONTACTEDIT_TOOL_transfer)
-_keymaps = []
-# Shift+Alt+<key> in the 3D View
-KEYS = [("contact_edit.drag", "D"), ("contact_edit.transfer", "T"), ("contact_edit.new_axis", "A")]
 
 
 def register():
     if not bpy.app.background:
         bpy.utils.register_tool(_tools[0], separator=True, group=True)
         bpy.utils.register_tool(_tools[1], after={_tools[0].bl_idname})
-    wm = bpy.context.window_manager
-    kc = wm.keyconfigs.addon if wm else None
-    if kc:
-        km = kc.keymaps.new(name="3D View", space_type="VIEW_3D")
-        for idname, key in KEYS:
-            _keymaps.append((km, km.keymap_items.new(idname, key, "PRESS", shift=True, alt=True)))
 
 
 def unregister():
-    for km, kmi in _keymaps:
-        km.keymap_items.remove(kmi)
-    _keymaps.clear()
     if not bpy.app.background:
         for t in reversed(_tools):
             bpy.utils.unregister_tool(t)

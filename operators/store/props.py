@@ -3,9 +3,12 @@
 
 ``obj.contact_edit.patches`` is a collection of patches; each keeps its AE
 axis as a small JSON string, the mesh fingerprint, and per contact point
-(bulk arrays through foreach_get/set, float32) the axis index, r, theta, the
-object-space position at the last write (for drawing and re-projection) and
-the index of the paired point on the partner patch (-1 = unpaired).  Groups
+(bulk arrays through foreach_get/set, float32) the axis index, r, theta,
+the reconstructed surface point (rest-mesh face + barycentric, so overlays
+and picking work on the posed mesh), the object-space rest position at the
+last write (for re-projection after a topology change) and the index of the
+paired point on the partner patch (-1 = unpaired).  Only
+``operators/store/patches.py`` writes these.  Groups
 are lists of member patch ids.  Everything survives save/reload, undo and
 appending the object into another file; no Python references to Blender
 data are kept.
@@ -23,6 +26,8 @@ class ContactEditPoint(bpy.types.PropertyGroup):
     r: FloatProperty()
     theta: FloatProperty()
     co: FloatVectorProperty(size=3)
+    face: IntProperty(default=-1, description="Rest-mesh triangle of the point (-1: not stored yet)")
+    bary: FloatVectorProperty(size=3, description="Barycentric coordinates in that triangle")
     pair_index: IntProperty(default=-1)
 
 

@@ -1,96 +1,16 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""The bridge between Blender data and numpy (the only place that reads or
-writes meshes and rigs for the core and the solvers).
-
-Frames: mesh arrays are in the object's local space unless a function says
-world; rigs (``solvers.rig.Rig``) work in world space, scene units.
-"""
+"""Blender armatures <-> the numpy rig (``solvers.rig.Rig``): the supported
+rig features, bounds, skinning weights, and reading/writing poses.  Rigs
+work in world space, scene units."""
 import numpy as np
 
-from ..contact_edit.errors import ContactEditError
-from ..solvers.rig import AXES, Dof, Rig
+from ...contact_edit.errors import ContactEditError
+from ...solvers.rig import AXES, Dof, Skeleton
+from .mesh import mesh_arrays, transform
 
 EULER = {"XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX"}
 
 
-# ---------------------------------------------------------------- meshes
-def transform(M, P):
-    """Points (3,) or (n, 3) mapped by the 4x4 affine matrix M."""
-    M = np.asarray(M, float)
-    return np.asarray(P, float) @ M[:3, :3].T + M[:3, 3]
-
-
-def mesh_from_arrays(bpy, name, V, F, smooth=True):
-    """New mesh datablock from (V, 3) float and (F, 3) int arrays (bulk
-    foreach_set, no Python loops)."""
-    V = np.ascontiguousarray(V, np.float32)
-    F = np.ascontiguousarray(F, np.int32)
-    me = bpy.data.meshes.new(name)
-    me.vertices.add(len(V))
-    me.vertices.foreach_set("co", V.ravel())
-    me.loops.add(3 * len(F))
-    me.loops.foreach_set("vertex_index", F.ravel())
-    me.polygons.add(len(F))
-    me.polygons.foreach_set("loop_start", np.arange(0, 3 * len(F), 3, dtype=np.int32))
-    me.update()
-    me.validate()
-    if smooth:
-        me.polygons.foreach_set("use_smooth", np.ones(len(F), bool))
-    return me
-
-
-def mesh_arrays(me):
-    """(V, F) float64 / int64 of a triangle mesh datablock (local space).
-    Polygons that are not triangles are split by Blender's loop triangles."""
-    n = len(me.vertices)
-    V = np.empty(3 * n, np.float32)
-    me.vertices.foreach_get("co", V)
-    sizes = np.empty(len(me.polygons), np.int32)
-    me.polygons.foreach_get("loop_total", sizes)
-    if len(sizes) and (sizes == 3).all():
-        F = np.empty(3 * len(sizes), np.int32)
-        me.polygons.foreach_get("vertices", F)
-    else:
-        me.calc_loop_triangles()
-        F = np.empty(3 * len(me.loop_triangles), np.int32)
-        me.loop_triangles.foreach_get("vertices", F)
-    return V.reshape(-1, 3).astype(float), F.reshape(-1, 3).astype(np.int64)
-
-
-def world_arrays(obj, evaluated=False, depsgraph=None):
-    """(V, F) of a mesh object in world space; ``evaluated`` uses the
-    evaluated (posed, deformed) mesh."""
-    import bpy
-    if obj is None or obj.type != "MESH":
-        raise ContactEditError(f"{getattr(obj, 'name', 'Nothing')} is not a mesh object")
-    if evaluated:
-        dg = depsgraph or bpy.context.evaluated_depsgraph_get()
-        ev = obj.evaluated_get(dg)
-        me = ev.to_mesh()
-        try:
-            V, F = mesh_arrays(me)
-        finally:
-            ev.to_mesh_clear()
-        M = np.array(ev.matrix_world)
-    else:
-        V, F = mesh_arrays(obj.data)
-        M = np.array(obj.matrix_world)
-    return transform(M, V), F
-
-
-def surface_mesh(obj, rest=True):
-    """The core's SurfaceMesh of a mesh object in world space: its own data
-    (``rest``, undeformed; what patches on a skinned hand live on) or the
-    evaluated mesh."""
-    from ..contact_edit.mesh import SurfaceMesh
-    V, F = world_arrays(obj, evaluated=not rest)
-    try:
-        return SurfaceMesh(V, F)
-    except ContactEditError as e:
-        raise ContactEditError(f"{obj.name}: {e}") from None
-
-
-# ---------------------------------------------------------------- rigs
 def _check_supported(arm_obj, mesh_obj):
     _check_armature(arm_obj)
     if mesh_obj is None or mesh_obj.type != "MESH":
@@ -181,27 +101,26 @@ def rig_from_blender(arm_obj, mesh_obj, root=None, root_location=True):
     _check_supported(arm_obj, mesh_obj)
     if root == "object" and mesh_obj.parent is not arm_obj:
         raise ContactEditError(f"To move {arm_obj.name} itself, parent {mesh_obj.name} to it")
-    kin, arm_world, to_rest = _kinematics(arm_obj, root, root_location, _rest_size(mesh_obj))
+    skel, arm_world, to_rest = _kinematics(arm_obj, root, root_location, _rest_size(mesh_obj))
     # skin
     me = mesh_obj.data
     V, F = mesh_arrays(me)
     X = transform(to_rest @ np.array(mesh_obj.matrix_world), V)
-    from ..contact_edit.mesh import SurfaceMesh
+    from ...contact_edit.mesh import SurfaceMesh
     try:
         Nrm = SurfaceMesh(X, F).vertex_normals
     except ContactEditError as e:
         raise ContactEditError(f"{mesh_obj.name}: {e}") from None
     # the Armature modifier deforms the undeformed mesh data: X is the rest skin
-    W = _weights(mesh_obj, kin[0], len(V))
-    return Rig(*kin, arm_world, X, Nrm, W, faces=F)
+    W = _weights(mesh_obj, skel.names, len(V))
+    return skel.rig(arm_world, X, Nrm, W, faces=F)
 
 
 OBJECT_ROOT = "__object__"       # the name of the armature object's own transform in a Rig
 
 
 def _kinematics(arm_obj, root, root_location, size):
-    """((names, parent, rest, order, loc0, rot0, scale0, dofs, lower, upper,
-    rest_theta), arm_world, to_rest) of an armature, parents first.
+    """(Skeleton, arm_world, to_rest) of an armature, parents first.
 
     ``root="object"``: the armature object's own location/rotation become the
     root DOFs (a virtual bone ``OBJECT_ROOT`` above every bone); ``arm_world``
@@ -261,8 +180,8 @@ def _kinematics(arm_obj, root, root_location, size):
             lo.append(min(l, rv[a]))
             hi.append(max(h, rv[a]))
             th.append(float(np.clip(0.0, lo[-1], hi[-1])))
-    kin = (names, parent, np.array(rest), eul_order, loc0, rot0, scale0, dofs, lo, hi, th)
-    return kin, arm_world, to_rest
+    skel = Skeleton(names, parent, np.array(rest), eul_order, loc0, rot0, scale0, dofs, lo, hi, th)
+    return skel, arm_world, to_rest
 
 
 def _depth(bone):
@@ -329,106 +248,13 @@ def get_pose(arm_obj, rig):
     return out
 
 
-# ---------------------------------------------------------------- rigid multi-part hands
-def voxel_union(bpy, meshes, voxel_size, smooth=0):
-    """Union of closed (V, F) parts by Blender's voxel remesh (OpenVDB),
-    optionally smoothed, triangulated: a manifold (V, F) in the parts' frame."""
-    if voxel_size <= 0:
-        raise ContactEditError("The voxel size must be positive")
-    Vs, Fs, off = [], [], 0
-    for V, F in meshes:
-        Vs.append(np.asarray(V, float))
-        Fs.append(np.asarray(F, np.int64) + off)
-        off += len(V)
-    me = mesh_from_arrays(bpy, "_ce_tmp", np.vstack(Vs), np.vstack(Fs))
-    ob = bpy.data.objects.new("_ce_tmp", me)
-    bpy.context.scene.collection.objects.link(ob)
-    try:
-        m = ob.modifiers.new("remesh", "REMESH")
-        m.mode, m.voxel_size, m.adaptivity = "VOXEL", voxel_size, 0.0
-        if smooth:
-            s = ob.modifiers.new("smooth", "SMOOTH")
-            s.iterations, s.factor = smooth, 0.5
-        ob.modifiers.new("tri", "TRIANGULATE")
-        ev = ob.evaluated_get(bpy.context.evaluated_depsgraph_get())
-        tmp = bpy.data.meshes.new_from_object(ev)
-        V, F = mesh_arrays(tmp)
-        bpy.data.meshes.remove(tmp)
-    finally:
-        bpy.data.objects.remove(ob)
-        bpy.data.meshes.remove(me)
-    if len(F) == 0:
-        raise ContactEditError("The voxel size is too large for these parts: nothing was left")
-    return V, F
-
-
-def _kinematic_rig(arm_obj, size):
-    """A Rig with the armature's kinematics and a one-vertex dummy skin."""
-    kin, arm_world, _ = _kinematics(arm_obj, None, True, size)
-    W = np.zeros((1, len(kin[0])))
-    W[0, 0] = 1.0
-    return kin, Rig(*kin, arm_world, np.zeros((1, 3)), np.array([[0, 0, 1.0]]), W)
-
-
-def rigid_parts(arm_obj):
-    """Mesh children parented to bones: [(object, bone name)]."""
-    out = [(c, c.parent_bone) for c in arm_obj.children
-           if c.type == "MESH" and c.parent_type == "BONE" and c.parent_bone]
-    if not out:
-        raise ContactEditError(f"{arm_obj.name} has no mesh parts parented to its bones")
-    return out
-
-
-def _rest_parts(arm_obj, kin, rig):
-    """Part meshes in world space at the rest pose (the current pose undone)."""
-    from ..solvers.wrapper import Part
-    K, _ = rig.skin_matrices(get_pose(arm_obj, rig))
-    parts = []
-    for ob, bone in rigid_parts(arm_obj):
-        b = kin[0].index(bone)
-        V, F = world_arrays(ob, evaluated=True)
-        Kinv = np.linalg.inv(K[b])
-        parts.append(Part(transform(Kinv, V), F, b))
-    return parts
-
-
-def make_wrapper(bpy, arm_obj, voxel_size, name=None, smooth=2):
-    """A manifold wrapper around the armature's rigid parts, at the rest pose,
-    skinned one-hot to the nearest part's bone (so it follows the pose in
-    the viewport); returns the new mesh object (a child of the armature)."""
-    _check_armature(arm_obj)
-    size = float(np.linalg.norm(np.array(arm_obj.dimensions))) or 1.0
-    kin, rig = _kinematic_rig(arm_obj, size)
-    parts = _rest_parts(arm_obj, kin, rig)
-    V, F = voxel_union(bpy, [(p.V, p.F) for p in parts], voxel_size, smooth)
-    from ..solvers.wrapper import bind_to_parts
-    bone, _, _, _ = bind_to_parts(V, parts)
-    # the wrapper object sits at the armature's frame
-    Ainv = np.linalg.inv(np.array(arm_obj.matrix_world))
-    me = mesh_from_arrays(bpy, name or f"{arm_obj.name}_wrapper", transform(Ainv, V), F)
-    ob = bpy.data.objects.new(me.name, me)
-    for coll in arm_obj.users_collection:
-        coll.objects.link(ob)
-    ob.parent = arm_obj
-    for b in np.unique(bone):
-        g = ob.vertex_groups.new(name=kin[0][b])
-        g.add(np.flatnonzero(bone == b).tolist(), 1.0, "REPLACE")
-    mod = ob.modifiers.new("Armature", "ARMATURE")
-    mod.object = arm_obj
-    ob.display_type = "WIRE"
-    ob.hide_render = True
-    ob["contact_edit_wrapper"] = True
-    return ob
-
-
-def rig_from_rigid_parts(arm_obj, wrapper_obj):
-    """RigidPartsRig of an armature with bone-parented rigid parts and the
-    wrapper mesh that carries the patches (its undeformed data, world)."""
-    from ..solvers.wrapper import RigidPartsRig
-    _check_armature(arm_obj)
-    if wrapper_obj is None or wrapper_obj.type != "MESH":
-        raise ContactEditError("Choose the wrapper mesh of the rigid hand")
-    kin, rig = _kinematic_rig(arm_obj, _rest_size(wrapper_obj))
-    parts = _rest_parts(arm_obj, kin, rig)
-    V, F = mesh_arrays(wrapper_obj.data)
-    return RigidPartsRig(*kin, np.array(arm_obj.matrix_world), transform(wrapper_obj.matrix_world, V), F, parts)
+def key_pose(arm_obj, rig, frame):
+    """Keyframe the rotation (and root location) channels the rig solves."""
+    bones = {rig.names[d.bone] for d in rig.dofs}
+    for name in bones:
+        pb = _owner(arm_obj, name)
+        path = {"QUATERNION": "rotation_quaternion", "AXIS_ANGLE": "rotation_axis_angle"}.get(
+            pb.rotation_mode, "rotation_euler")
+        pb.keyframe_insert(path, frame=frame)
+        if any(rig.dofs[k].kind == "loc" for k in rig.dof_index([name])):
+            pb.keyframe_insert("location", frame=frame)

@@ -1,0 +1,83 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Blender meshes <-> numpy: arrays of mesh datablocks (local or world
+space, rest or evaluated), new meshes from arrays, and the core's
+SurfaceMesh of an object.  Mesh arrays are in the object's local space
+unless a function says world."""
+import numpy as np
+
+from ...contact_edit.errors import ContactEditError
+
+def transform(M, P):
+    """Points (3,) or (n, 3) mapped by the 4x4 affine matrix M."""
+    M = np.asarray(M, float)
+    return np.asarray(P, float) @ M[:3, :3].T + M[:3, 3]
+
+
+def mesh_from_arrays(bpy, name, V, F, smooth=True):
+    """New mesh datablock from (V, 3) float and (F, 3) int arrays (bulk
+    foreach_set, no Python loops)."""
+    V = np.ascontiguousarray(V, np.float32)
+    F = np.ascontiguousarray(F, np.int32)
+    me = bpy.data.meshes.new(name)
+    me.vertices.add(len(V))
+    me.vertices.foreach_set("co", V.ravel())
+    me.loops.add(3 * len(F))
+    me.loops.foreach_set("vertex_index", F.ravel())
+    me.polygons.add(len(F))
+    me.polygons.foreach_set("loop_start", np.arange(0, 3 * len(F), 3, dtype=np.int32))
+    me.update()
+    me.validate()
+    if smooth:
+        me.polygons.foreach_set("use_smooth", np.ones(len(F), bool))
+    return me
+
+
+def mesh_arrays(me):
+    """(V, F) float64 / int64 of a triangle mesh datablock (local space).
+    Polygons that are not triangles are split by Blender's loop triangles."""
+    n = len(me.vertices)
+    V = np.empty(3 * n, np.float32)
+    me.vertices.foreach_get("co", V)
+    sizes = np.empty(len(me.polygons), np.int32)
+    me.polygons.foreach_get("loop_total", sizes)
+    if len(sizes) and (sizes == 3).all():
+        F = np.empty(3 * len(sizes), np.int32)
+        me.polygons.foreach_get("vertices", F)
+    else:
+        me.calc_loop_triangles()
+        F = np.empty(3 * len(me.loop_triangles), np.int32)
+        me.loop_triangles.foreach_get("vertices", F)
+    return V.reshape(-1, 3).astype(float), F.reshape(-1, 3).astype(np.int64)
+
+
+def world_arrays(obj, evaluated=False, depsgraph=None):
+    """(V, F) of a mesh object in world space; ``evaluated`` uses the
+    evaluated (posed, deformed) mesh."""
+    import bpy
+    if obj is None or obj.type != "MESH":
+        raise ContactEditError(f"{getattr(obj, 'name', 'Nothing')} is not a mesh object")
+    if evaluated:
+        dg = depsgraph or bpy.context.evaluated_depsgraph_get()
+        ev = obj.evaluated_get(dg)
+        me = ev.to_mesh()
+        try:
+            V, F = mesh_arrays(me)
+        finally:
+            ev.to_mesh_clear()
+        M = np.array(ev.matrix_world)
+    else:
+        V, F = mesh_arrays(obj.data)
+        M = np.array(obj.matrix_world)
+    return transform(M, V), F
+
+
+def surface_mesh(obj, rest=True):
+    """The core's SurfaceMesh of a mesh object in world space: its own data
+    (``rest``, undeformed; what patches on a skinned hand live on) or the
+    evaluated mesh."""
+    from ...contact_edit.mesh import SurfaceMesh
+    V, F = world_arrays(obj, evaluated=not rest)
+    try:
+        return SurfaceMesh(V, F)
+    except ContactEditError as e:
+        raise ContactEditError(f"{obj.name}: {e}") from None

@@ -1,0 +1,172 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""What a grasp solve reads from Blender and writes back: the rig and skin,
+the paired patches, the prior, a ``solvers.grasp.SolveRequest``; the solved
+pose, its keyframes and the JSON report."""
+import json
+from dataclasses import dataclass
+
+import bpy
+import numpy as np
+
+from ...contact_edit.errors import ContactEditError
+from .. import bridge
+from ..store import patches
+from .settings import settings
+
+LAST = "contact_edit_last_solution"
+REPORT = "contact_edit_report"
+SOLVER_FIELDS = ("method", "max_iter", "weight_distance", "weight_normal", "weight_prior", "length_unit",
+                 "prior", "insert_keyframe")
+
+
+def resolve(context, arm_name, hand_name):
+    """(armature, skin) from explicit names, the scene settings, or the
+    selection (an armature and its skinned child)."""
+    s = settings(context)
+    arm = bpy.data.objects.get(arm_name) if arm_name else s.rig
+    hand = bpy.data.objects.get(hand_name) if hand_name else s.hand
+    if arm_name and arm is None:
+        raise ContactEditError(f"No object named {arm_name!r}")
+    if hand_name and hand is None:
+        raise ContactEditError(f"No object named {hand_name!r}")
+    if arm is None:
+        ob = context.active_object
+        if ob is not None and ob.type == "ARMATURE":
+            arm = ob
+        elif ob is not None and ob.type == "MESH" and ob.find_armature():
+            arm, hand = ob.find_armature(), hand or ob
+    if arm is None:
+        raise ContactEditError("Choose the rig in the ContactEdit panel (or select the armature)")
+    if hand is None:
+        kids = [c for c in arm.children if patches.has_pairs(c)]
+        kids = kids or [c for c in arm.children if c.type == "MESH"]
+        if not kids:
+            raise ContactEditError(f"{arm.name} has no skinned mesh child; choose the skin in the panel")
+        hand = kids[0]
+    return arm, hand
+
+
+def rig_of(arm, hand_obj, root=""):
+    """The numpy rig: skinned mesh, or a rigid-parts wrapper (make_wrapper).
+    ``root``: '' = first root bone, 'object' = the armature object, or a bone."""
+    if hand_obj.get("contact_edit_wrapper"):
+        return bridge.rig_from_rigid_parts(arm, hand_obj)
+    return bridge.rig_from_blender(arm, hand_obj, root=root or None)
+
+
+def _dof_set(rig, bones_csv):
+    names = [b.strip() for b in bones_csv.split(",") if b.strip()]
+    return rig.dof_index(names) if names else None
+
+
+@dataclass
+class PreparedSolve:
+    """A solve read from Blender: the armature, its numpy rig, the request,
+    the pose before solving (Esc restores it), which prior was used, the
+    object the patches are paired with, and the solver settings in force."""
+    arm: object
+    rig: object
+    request: object
+    original: np.ndarray
+    prior_kind: str
+    target: object
+    options: dict
+
+
+def prepare(context, op):
+    """Read everything a solve needs, once.  The solver settings come from
+    the operator's properties, or from the Grasp panel when the operator's
+    ``use_panel_settings`` is on (the panel button and the shortcut)."""
+    from ...contact_edit.pairing import gather
+    from ...solvers import grasp
+    src = settings(context) if op.use_panel_settings else op
+    opt = {k: getattr(src, k) for k in SOLVER_FIELDS}
+    arm, hand_obj = resolve(context, op.armature, op.hand)
+    rig = rig_of(arm, hand_obj, op.root)
+    obj, pairs = patches.contact_pairs(hand_obj)      # the paired patches on the skin
+    hf, hb, q, m, w = gather(pairs, bridge.surface_mesh(obj))
+    current = bridge.get_pose(arm, rig)
+    last = arm.get(LAST)
+    if opt["prior"] == "REST":
+        prior, which = rig.rest_theta.copy(), "rest"
+    elif opt["prior"] == "CURRENT":
+        prior, which = current.copy(), "current pose"
+    else:
+        prior, which = grasp.choose_prior(rig.rest_theta, current,
+                                          None if last is None else np.array(last, float))
+    locked = _dof_set(rig, op.locked_bones)
+    if op.only_bones:
+        keep = _dof_set(rig, op.only_bones)
+        mask = np.ones(rig.n_dofs, bool)
+        mask[keep] = False
+        if locked is not None:
+            mask[locked] = True
+        locked = mask
+    request = grasp.SolveRequest(
+        rig=rig, hand_faces=hf, hand_bary=hb, target_xyz=q, target_normals=m, theta0=current, prior=prior,
+        locked=locked, method=opt["method"], max_iter=opt["max_iter"], length_unit=opt["length_unit"],
+        weights={"distance": opt["weight_distance"] * w, "normal": opt["weight_normal"] * w,
+                 "prior": grasp.default_prior_weights(rig, opt["weight_prior"])})
+    return PreparedSolve(arm, rig, request, current, which, obj, opt)
+
+
+def finish(context, prep, result, report_path=""):
+    """Write the solved pose (and keys), store and return the report."""
+    bridge.set_pose(prep.arm, prep.rig, result.theta)
+    prep.arm[LAST] = [float(v) for v in result.theta]
+    if prep.options["insert_keyframe"]:
+        bridge.key_pose(prep.arm, prep.rig, context.scene.frame_current)
+    context.view_layer.update()
+    rep = report(prep, result)
+    prep.arm[REPORT] = json.dumps(rep)
+    write_report(report_path, rep)
+    return rep
+
+
+def summary(result, prior_kind):
+    t, d = result.objective, result.contact_distance
+    return (f"Solved in {result.iterations} evaluations, {result.time:.2f} s ({result.status}); "
+            f"objective {t['total']:.4g} (distance {t['distance']:.4g}, normal {t['normal']:.4g}, "
+            f"prior {t['prior']:.4g}); contact distance mean {d['mean']:.4g}, max {d['max']:.4g}; "
+            f"prior: {prior_kind}")
+
+
+def report(prep, result):
+    """The solve's JSON report: the solver summary, prior, grasp quality and
+    penetration of the posed skin into the object."""
+    from ...solvers import quality
+    rep = result.summary()
+    rep["prior"] = prep.prior_kind
+    rep["armature"] = prep.arm.name
+    rep["object"] = prep.target.name
+    rep["ferrari_canny"] = quality.grasp_quality(prep.request.target_xyz, prep.request.target_normals)
+    try:
+        V, _ = prep.rig.pose(result.theta)
+        rep["penetration"] = quality.penetration(V, prep.rig.faces, bridge.surface_mesh(prep.target))
+    except ContactEditError as e:
+        rep["penetration"] = str(e)
+    return rep
+
+
+def write_report(path, rep):
+    """Write a JSON report to ``path`` ('' = nowhere; '//' = next to the
+    .blend file); a path that cannot be written is a ContactEditError."""
+    if not path:
+        return
+    import os
+    full = bpy.path.abspath(path)
+    try:
+        os.makedirs(os.path.dirname(os.path.abspath(full)), exist_ok=True)
+        with open(full + ".tmp", "w") as f:
+            json.dump(rep, f, indent=1, default=_json_default)
+        os.replace(full + ".tmp", full)
+    except OSError as e:
+        raise ContactEditError(f"Cannot write the report to {full}: {e.strerror or e}") from None
+
+
+def _json_default(x):
+    if isinstance(x, np.generic):
+        return x.item()
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    raise TypeError(type(x).__name__)

@@ -1,0 +1,220 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Interactive tools: plain state machines (tested without a window), the
+screen-space ray cast that feeds them, and one helper for the multi-click
+modal tools (new axis, transfer, apply preset).
+
+Points are world space unless a method says otherwise; surface points are
+(face, bary) on the object's *rest* mesh, picked on its posed surface.
+"""
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..contact_edit.errors import ContactEditError
+
+
+class StrokeState:
+    """press -> move* -> release (or cancel); points closer than
+    ``spacing`` to the last kept one are skipped.  A press without moves
+    is a dab: one point."""
+
+    def __init__(self, spacing):
+        self.spacing = float(spacing)
+        self.points = []
+        self.active = False
+        self.cancelled = False
+
+    def press(self, co):
+        self.points = [np.asarray(co, float)]
+        self.active = True
+
+    def move(self, co):
+        if not self.active:
+            self.press(co)
+            return True
+        co = np.asarray(co, float)
+        if np.linalg.norm(co - self.points[-1]) >= self.spacing:
+            self.points.append(co)
+            return True
+        return False
+
+    def release(self):
+        self.active = False
+        return list(self.points)
+
+    def cancel(self):
+        self.active = False
+        self.cancelled = True
+        self.points = []
+
+
+class DragState:
+    """Drag a patch (an AEPatch, or a PatchGroup that moves as one) by its
+    first axis point over the surface.
+
+    Each ``move(face, bary)`` places a_1 under the mouse and keeps the patch's
+    orientation *as the artist sees it*: a_1's direction, mapped to the posed
+    surface (``posed``, a PosedSurface, or None for the rest mesh), is
+    projected onto the tangent plane at the new point and mapped back to the
+    rest mesh.  Along the mouse path that is parallel transport (projection
+    is the surface's connection in the limit of short steps); across a gap —
+    from one finger to the next — it keeps the patch's orientation relative
+    to the finger instead of transporting it along a long geodesic through
+    the palm.  Returns the preview (faces, bary) of every point; ``cancel``
+    restores the original."""
+
+    def __init__(self, core, posed=None):
+        self.current = core
+        self.posed = posed
+        self._axis0 = core.axis
+        self.moved = False
+
+    def direction_at(self, face):
+        """a_1's direction re-expressed at rest-mesh ``face``."""
+        ax = self.current.axis
+        d = np.asarray(ax.start_dir, float)
+        if self.posed is None:
+            return d
+        return self.posed.rest_direction(face, self.posed.pose_direction(ax.start_face, d))
+
+    def move(self, face, bary):
+        face, bary = int(face), np.asarray(bary, float)
+        try:
+            self.current.place(face, bary, self.direction_at(face))
+        except ContactEditError:                   # the direction is along the normal there
+            self.current.translate(face, bary)
+        self.moved = True
+        return self.current.reconstruct()
+
+    def cancel(self):
+        self.current.axis = self._axis0
+        self.moved = False
+        return self.current
+
+
+class ClickState:
+    """Collect ``n`` clicks on ``source`` (or, with ``other=True``, on any
+    object but the source).  ``click(hit)`` returns (status, message) with
+    status in 'miss' (nothing under the mouse), 'wrong' (the wrong object),
+    'more' or 'done'; a message is what the status bar should say."""
+
+    def __init__(self, n, source, other=False, what=None):
+        self.n, self.source, self.other = int(n), source, bool(other)
+        self.what = what or ("the object to transfer onto" if other else source)
+        self.points = []
+        self.target = None
+
+    def click(self, hit):
+        if hit is None:
+            return "miss", f"Nothing under the mouse: click on {self.what}"
+        name = hit.object.name
+        if self.other and name == self.source:
+            return "wrong", f"Click on {self.what}, not on {self.source}"
+        if not self.other and name != self.source:
+            return "wrong", f"Click on {self.source}"
+        if self.other and self.target is not None and name != self.target:
+            return "wrong", f"Click on {self.target} again for the direction"
+        self.target = name
+        self.points.append(tuple(float(x) for x in hit.world))
+        if self.done:
+            return "done", None
+        return "more", None
+
+    @property
+    def done(self):
+        return len(self.points) >= self.n
+
+
+@dataclass
+class Hit:
+    """A ray hit: world point, the (original) object, and the evaluated
+    polygon index + object-space location it was found at."""
+    world: np.ndarray
+    object: object
+    polygon: int
+    local: np.ndarray
+
+    def surface_point(self, posed=None):
+        """(face, bary) on the object's rest mesh (through the posed mesh)."""
+        from .bridge.surfaces import PosedSurface
+        posed = posed or PosedSurface(self.object)
+        return posed.from_hit(self.polygon, self.local)
+
+
+def ray_cast(context, event, obj=None):
+    """The Hit of the mouse ray on ``obj`` (evaluated, so posed and deformed
+    meshes are hit where they are drawn), or on any visible mesh when
+    ``obj`` is None; None when the ray hits nothing."""
+    from bpy_extras import view3d_utils
+    region, rv3d = context.region, context.region_data
+    xy = (event.mouse_region_x, event.mouse_region_y)
+    origin = view3d_utils.region_2d_to_origin_3d(region, rv3d, xy)
+    direction = view3d_utils.region_2d_to_vector_3d(region, rv3d, xy)
+    dg = context.evaluated_depsgraph_get()
+    if obj is None:
+        hit, loc, _n, index, ob, M = context.scene.ray_cast(dg, origin, direction)
+        if not hit or ob is None or ob.type != "MESH":
+            return None
+        return Hit(np.array(loc), ob.original, int(index), np.array(M.inverted() @ loc))
+    M = obj.matrix_world
+    Mi = M.inverted()
+    ev = obj.evaluated_get(dg)
+    hit, loc, _n, index = ev.ray_cast(Mi @ origin, (Mi.to_3x3() @ direction).normalized())
+    if not hit:
+        return None
+    return Hit(np.array(M @ loc), obj, int(index), np.array(loc))
+
+
+def interactive(context):
+    """True where modal tools can run (a window with a 3D View under the
+    mouse); batch jobs and background runs execute directly."""
+    import bpy
+    return not bpy.app.background and context.area is not None and context.area.type == "VIEW_3D"
+
+
+class ClickTool:
+    """Mixin for operators placed by N clicks in the viewport: the subclass
+    sets ``click_fields`` (world-point properties filled in click order),
+    ``click_hint`` and ``click_other`` (True: the clicks go on another object
+    than the source, which becomes ``self.target``).  Missed clicks say why in
+    the status bar and keep the tool running; Esc / right-click cancel."""
+    click_fields = ("start", "end")
+    click_hint = ""
+    click_other = False
+
+    def invoke(self, context, event):
+        if not interactive(context):
+            return self.execute(context)
+        obj = context.active_object
+        if obj is None or obj.type != "MESH":
+            self.report({"WARNING"}, "Select the mesh with the patches first")
+            return {"CANCELLED"}
+        self.object = obj.name
+        self._clicks = ClickState(len(self.click_fields), obj.name, other=self.click_other)
+        context.window_manager.modal_handler_add(self)
+        context.workspace.status_text_set(self.click_hint + " · Esc cancel")
+        return {"RUNNING_MODAL"}
+
+    def modal(self, context, event):
+        import bpy
+        if event.type in {"ESC", "RIGHTMOUSE"} and event.value == "PRESS":
+            context.workspace.status_text_set(None)
+            return {"CANCELLED"}
+        if event.type == "LEFTMOUSE" and event.value == "PRESS":
+            src = bpy.data.objects.get(self.object)
+            status, message = self._clicks.click(ray_cast(context, event, None if self.click_other else src))
+            if message:
+                self.report({"WARNING"}, message)
+                context.workspace.status_text_set(f"{message} · {self.click_hint} · Esc cancel")
+            if status != "done":
+                return {"RUNNING_MODAL"}
+            for field, p in zip(self.click_fields, self._clicks.points):
+                setattr(self, field, p)
+            if self.click_other:
+                self.target = self._clicks.target
+            context.workspace.status_text_set(None)
+            return self.execute(context)
+        if event.type in {"MIDDLEMOUSE", "WHEELUPMOUSE", "WHEELDOWNMOUSE", "MOUSEMOVE", "TRACKPADPAN",
+                          "TRACKPADZOOM"}:
+            return {"PASS_THROUGH"}
+        return {"RUNNING_MODAL"}

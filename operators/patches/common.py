@@ -1,0 +1,31 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""What the patch operators share: finding the object, picking a surface
+point from a world point (on the posed surface), the object/patch
+properties mixin."""
+import bpy
+from bpy.props import IntProperty, StringProperty
+
+from ...contact_edit.errors import ContactEditError
+
+
+def get_object(context, name, what="mesh"):
+    obj = bpy.data.objects.get(name) if name else context.active_object
+    if name and obj is None:
+        raise ContactEditError(f"No object named {name!r}")
+    if obj is None or obj.type != "MESH":
+        raise ContactEditError(f"Choose a {what} object")
+    return obj
+
+
+def surface_point(obj, co_world, posed=None):
+    """(face, bary) on ``obj``'s rest mesh under a world point on the surface
+    the artist sees (the posed mesh of a skinned hand)."""
+    from ..bridge.surfaces import PosedSurface
+    f, b = (posed or PosedSurface(obj)).closest([co_world])
+    return int(f[0]), b[0]
+
+
+class OnePatch:
+    """Mixin: the object and patch an operator works on."""
+    object: StringProperty(name="Object", description="Mesh object (empty: the active object)")
+    index: IntProperty(name="Patch", default=-1, description="Patch index (-1: the active patch)")
