@@ -7,7 +7,10 @@ rotate and bend on a ~50k-face hand with a 1000-point fingertip patch
   the original + reconstruct; rotate / bend: one step + reconstruct), plus
   the overlay arrays (patch points and axis in world space);
 * stored: what a disk event does through Blender (read the patch from the
-  object, operate, write the bulk arrays back, overlay arrays), bpy module.
+  object, operate, write the bulk arrays back, overlay arrays), bpy module;
+* posed: picking on the evaluated surface (read its positions, map a ray hit
+  through face + barycentric to the rest mesh) and the overlay arrays of the
+  stored patch on the evaluated surface (what each redraw computes).
 
 Prints a Markdown table (median / 95th percentile ms over the events);
 ``--write FILE`` puts it into docs/benchmarks.md.
@@ -113,6 +116,23 @@ def main(argv=None):
         patches.positions(item)
         ts.append(time.perf_counter() - t0)
     rows["rotate through stored data (read, rotate, write, overlay)"] = stats(ts)
+    from contact_edit_ext.operators.bridge.surfaces import PosedSurface
+    from contact_edit_ext.operators.ui.overlay import overlay_geometry
+    hit_f, hit_b = f[:1], bb[:1]
+    hit = mesh.positions(hit_f, hit_b)[0]
+    ts = []
+    for _ in range(args.events):
+        t0 = time.perf_counter()
+        PosedSurface(obj).from_hit(int(hit_f[0]), hit)
+        ts.append(time.perf_counter() - t0)
+    rows["pick on the posed surface (evaluated positions + ray hit -> face, bary)"] = stats(ts)
+    bpy.context.view_layer.objects.active = obj
+    ts = []
+    for _ in range(args.events):
+        t0 = time.perf_counter()
+        overlay_geometry(bpy.context)
+        ts.append(time.perf_counter() - t0)
+    rows["overlay arrays on the posed surface (one redraw)"] = stats(ts)
     lines = ["| event | median (ms) | 95th percentile (ms) | ratio to 16 ms |", "|---|---|---|---|"]
     for k, (med, p95) in rows.items():
         lines.append(f"| {k} | {med:.1f} | {p95:.1f} | {med / TARGET_MS:.2f} |")

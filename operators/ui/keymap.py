@@ -11,8 +11,8 @@ import bpy
 KEYS = [
     ("3D View", "VIEW_3D", "contact_edit.drag", "D", {"shift": True, "alt": True}, {}),
     ("3D View", "VIEW_3D", "contact_edit.transfer", "T", {"shift": True, "alt": True}, {}),
-    ("3D View", "VIEW_3D", "contact_edit.new_axis", "A", {"shift": True, "alt": True}, {}),
-    ("3D View", "VIEW_3D", "contact_edit.solve_grasp", "G", {"ctrl": True, "shift": True},
+    ("3D View", "VIEW_3D", "contact_edit.new_axis", "A", {"ctrl": True, "shift": True, "alt": True}, {}),
+    ("3D View", "VIEW_3D", "contact_edit.solve_grasp", "P", {"shift": True, "alt": True},
      {"use_panel_settings": True}),
 ]
 
@@ -22,7 +22,7 @@ _items = []
 def register():
     wm = bpy.context.window_manager
     kc = wm.keyconfigs.addon if wm else None
-    if not kc:                      # background: no keyconfigs
+    if not kc:                      # no window manager (e.g. while Blender starts up)
         return
     for km_name, space, idname, key, mods, props in KEYS:
         km = kc.keymaps.new(name=km_name, space_type=space)

@@ -125,14 +125,20 @@ def walk_default(out):
 
 
 def addon_keys():
-    kc = bpy.context.window_manager.keyconfigs.addon
-    keys = []
-    for km in kc.keymaps:
+    """(shortcuts, tool keys) of ours in the add-on keyconfig.  Shortcuts are
+    items added to an editor keymap ("3D View"): they are merged into it and
+    live beside Blender's items.  Tool keys sit in the keymap of one of our
+    workspace tools ("3D View Tool: Object, Paint Contact"; only in a window,
+    where the tool system creates it), are live only while that tool is active
+    and bind the mouse by design: reported, not checked."""
+    keys, tool_keys = [], []
+    for km in bpy.context.window_manager.keyconfigs.addon.keymaps:
         for kmi in km.keymap_items:
             if kmi.idname.startswith(PREFIX):
-                keys.append({"keymap": km.name, "space_type": km.space_type, "idname": kmi.idname,
-                             "key": label(combo(kmi)), "combo": combo(kmi)})
-    return keys
+                (tool_keys if " Tool: " in km.name else keys).append(
+                    {"keymap": km.name, "space_type": km.space_type, "idname": kmi.idname,
+                     "key": label(combo(kmi)), "combo": combo(kmi)})
+    return keys, tool_keys
 
 
 def main():
@@ -142,9 +148,9 @@ def main():
     if "--standalone" not in args:
         import addon_utils
         addon_utils.enable(MOD, default_set=True)
-        out["addon_keys"] = addon_keys()
+        out["addon_keys"], out["tool_keys"] = addon_keys()
     else:
-        out["addon_keys"] = []
+        out["addon_keys"], out["tool_keys"] = [], []
     out["collisions"], out["collision_details"] = [], []
     for ours in out["addon_keys"]:
         for km_name, idname, menu, theirs in items:
@@ -152,6 +158,10 @@ def main():
                 out["collisions"].append([ours["key"], km_name, idname])
                 out["collision_details"].append({"ours": ours["idname"], "theirs": theirs, "menu": menu,
                                                  "keymap": km_name})
+    # the old Solve Grasp key: the walk must see Blender's own item on it
+    probe = {"type": "G", "key_modifier": "NONE", "any": False, "shift": 1, "ctrl": 1}
+    out["probe_ctrl_shift_g"] = [[km_name, idname] for km_name, idname, _m, theirs in items
+                                 if collides(probe, theirs)]
     if "--dump" in args:
         with open(args[args.index("--dump") + 1], "w") as f:
             json.dump({"blender": out["blender"], "items": items}, f)

@@ -41,5 +41,6 @@ def test_addon_keys_do_not_collide_with_default_keymap(version, chroot_zip, tmp_
     assert len(got) == len(table) >= 4
     assert out["missing_keymaps"] == []                  # every keymap the walk expects exists
     assert out["n_default_items"] > 500, out["n_default_items"]  # it really saw Blender's defaults
+    assert ["Object Mode", "collection.objects_add_active"] in out["probe_ctrl_shift_g"]  # and matches
     assert out["collisions"] == [], "\n".join(
         f"{ours} is taken by {idname} in '{km}'" for ours, km, idname in out["collisions"])
