@@ -190,6 +190,7 @@ class ClickTool:
             self.report({"WARNING"}, "Select the mesh with the patches first")
             return {"CANCELLED"}
         self.object = obj.name
+        self._interactive = True                 # errors go to the status bar, not a popup
         self._clicks = ClickState(len(self.click_fields), obj.name, other=self.click_other)
         context.window_manager.modal_handler_add(self)
         context.workspace.status_text_set(self.click_hint + " · Esc cancel")

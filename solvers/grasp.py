@@ -79,7 +79,7 @@ class GraspObjective:
     """Eq. 5.1 on the free DOFs of a rig; ``x`` = theta[free]."""
 
     def __init__(self, rig, hand_faces, hand_bary, target_xyz, target_normals, theta0=None,
-                 prior=None, weights=None, locked=None, length_unit=0.01):
+                 prior=None, weights=None, locked=None, length_unit=GRASP.length_unit):
         self.rig = rig
         hf = np.asarray(hand_faces, np.int64).reshape(-1)
         hb = np.asarray(hand_bary, float).reshape(-1, 3)

@@ -147,10 +147,11 @@ class CONTACTEDIT_OT_paint(bpy.types.Operator):
         return {"FINISHED"}
 
     def invoke(self, context, event):
-        ui = context.scene.contact_edit_ui
-        for prop, setting in (("radius", ui.brush_radius), ("spacing", ui.brush_spacing)):
-            if not self.properties.is_property_set(prop):      # the tool header's brush settings
-                setattr(self, prop, setting)
+        ui = context.scene.contact_edit_ui                  # the tool header's brush, unless a
+        if not self.properties.is_property_set("radius"):    # caller set the stroke's own
+            self.radius = ui.brush_radius
+        if not self.properties.is_property_set("spacing"):
+            self.spacing = ui.brush_spacing
         if not interactive(context):
             return self.execute(context)
         obj = context.active_object
