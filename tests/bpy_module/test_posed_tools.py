@@ -278,3 +278,21 @@ def test_pipeline_operators_write_their_reports(posed, tmp_path):
     with pytest.raises(RuntimeError, match="Cannot write the report"):
         bpy.ops.contact_edit.solve_grasp(armature="CE_HandRig", hand="CE_Hand",
                                          report_path="/proc/contact_edit/x.json")
+
+
+def test_the_rest_surface_survives_posing_but_not_mesh_edits(posed):
+    """A pose change re-evaluates the skin, not its mesh data: the rest
+    SurfaceMesh (and its solvers) stays cached; editing the data drops it."""
+    hand, _ = posed
+    m0 = patches.surface(hand)
+    arm = bpy.data.objects["CE_HandRig"]
+    arm.pose.bones["index.02"].rotation_euler[0] += 0.3
+    bpy.context.view_layer.update()
+    assert patches.surface(hand) is m0
+    co = np.empty(3 * len(hand.data.vertices))
+    hand.data.vertices.foreach_get("co", co)
+    hand.data.vertices.foreach_set("co", co * 1.001)
+    hand.data.update()
+    bpy.context.view_layer.update()
+    m1 = patches.surface(hand)
+    assert m1 is not m0 and abs(m1.V.max() / m0.V.max() - 1.001) < 1e-6
