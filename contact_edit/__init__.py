@@ -11,7 +11,8 @@ from .boundary import BoundaryPatch, BoundaryTrack
 from .group import PatchGroup
 from .models import OPERATIONS
 from .convert import convert, group
-from .geodesics import trace, shortest_path, log_map, transport, shoot
+from .geodesics import trace, log_map, shoot
+from .paths import shortest_path, transport
 from .sampling import near_stroke, sample_band
 from . import tangent
 

@@ -14,10 +14,11 @@ from scipy.spatial import cKDTree
 from . import tangent
 from .axis import Axis
 from .errors import ContactEditError
-from .geodesics import shoot, shortest_path, trace, transport, _vhm_guess
+from .geodesics import shoot, trace, _vhm_guess
 from .local import LocalSurface
 from .mesh import SurfaceMesh
 from .models import ContactModel, check_dict
+from .paths import shortest_path, transport
 
 SCHEMA_VERSION = 1
 MODEL = "AE"

@@ -14,7 +14,7 @@ from . import tangent
 from .ae import AEPatch
 from .axis import Axis, AxisState
 from .errors import ContactEditError
-from .geodesics import shortest_path, _waypoints
+from .paths import shortest_path, _waypoints
 
 
 def _link(mesh, a, b):

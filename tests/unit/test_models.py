@@ -7,7 +7,7 @@ import pytest
 from contact_edit_ext.contact_edit import (AEPatch, BoundaryPatch, BoundaryTrack, ContactEditError,
                                            OPERATIONS, PatchGroup, PointCloud, SPEGroup, SPEPatch,
                                            SurfaceMesh, convert, group)
-from contact_edit_ext.contact_edit.boundary import boundary_loop
+from contact_edit_ext.contact_edit.loops import boundary_loop
 from surfaces import cylinder, grid, icosphere, tentacle_case
 
 

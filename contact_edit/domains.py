@@ -1,0 +1,222 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The domains an SPE patch lives on (thesis 4.3, Fig. 4.7): what the SPE
+model needs of a surface, behind one interface.
+
+:class:`_MeshDomain` works on a :class:`SurfaceMesh` (a point is
+(face, bary); logmaps by the Vector Heat Method, AffineLocal on a local
+submesh; reference directions along exact geodesics, transport along the
+shortest geodesic); :class:`_CloudDomain` on a :class:`PointCloud` (a point
+is an index; potpourri3d's point-cloud heat solver on a local sub-cloud;
+reference directions are chords projected into the tangent plane).
+:func:`_domain` picks one for a surface.  Units: the surface's; angles in
+radians.
+"""
+import numpy as np
+
+from . import tangent
+from .errors import ContactEditError
+from .geodesics import trace, _vhm_guess
+from .local import LocalSurface
+from .mesh import SurfaceMesh
+from .paths import shortest_path, transport
+from .pointcloud import PointCloud
+
+
+class _Domain:
+    """What the SPE model needs of a surface (subclasses: mesh, cloud)."""
+
+    def project(self, p, vec):
+        """Tangent unit vector at p from a 3D vector."""
+        n = self.normal(p)
+        v = np.asarray(vec, float) - (np.asarray(vec, float) @ n) * n
+        nv = np.linalg.norm(v)
+        if nv < 1e-300:
+            raise ContactEditError("The reference direction is perpendicular to the surface")
+        return v / nv
+
+    def rotate(self, p, ref, angle):
+        n = self.normal(p)
+        c, s = np.cos(angle), np.sin(angle)
+        return c * ref + s * np.cross(n, ref)
+
+
+class _MeshDomain(_Domain):
+    """SPE operations on a SurfaceMesh; a point is (face, bary)."""
+
+    def __init__(self, mesh):
+        self.s = mesh
+        self.h = mesh.mean_edge_length
+
+    def point(self, p):
+        f, b = self.s.check_points([p[0]], [p[1]])
+        return (int(f[0]), b[0])
+
+    def xyz(self, p):
+        return self.s.positions([p[0]], [p[1]])[0]
+
+    def normal(self, p):
+        return self.s.face_normals[p[0]]
+
+    def direction_toward(self, p, q):
+        """Initial direction of the geodesic p -> q (3D tangent at p)."""
+        path = shortest_path(self.s, p, q)
+        # the traceable direction may live in a neighbouring face: project it
+        return self.project(p, path.start_dir[2])
+
+    def _src(self, origin, ref):
+        """(faces, bary, dirs) (1,) of the origin with a traceable reference."""
+        sf = np.array([origin[0]])
+        sb = np.asarray(origin[1], float).reshape(1, 3)
+        return tangent.project_direction(self.s, sf, sb, np.asarray(ref, float)[None])
+
+    def _local(self, v, radius):
+        key = ("spe_local", int(v), round(radius / self.h))
+        cache = self.s._cache
+        if key not in cache:
+            for k in [k for k in cache if isinstance(k, tuple) and k[0] == "spe_local"][:-3]:
+                del cache[k]
+            cache[key] = LocalSurface(self.s, [v], radius)
+        return cache[key]
+
+    def coords(self, origin, ref, radius):
+        """(candidate surface points (faces, bary), their vertex ids, coords
+        (n, 2), geodesic distance (n,)) of every vertex within ``radius``."""
+        mesh = self.s
+        f_, b_, d_ = self._src(origin, ref)
+        v = int(mesh.nearest_vertices(f_, b_)[0])
+        local = self._local(v, radius + 3 * self.h)
+        verts = local.vertices
+        cf, cb = local.vertex_points()
+        r, th = _vhm_guess(mesh, local, v, f_, b_, d_, cf, cb)
+        dist = local.distance(v)[local.local_vertex[verts]]
+        return (cf, cb), verts, np.column_stack([r * np.cos(th), r * np.sin(th)]), dist
+
+    def log(self, origin, ref, points):
+        """(r, theta) of surface points (faces, bary) from origin (VHM, the
+        same map the reconstruction searches)."""
+        faces, bary = points
+        f_, b_, d_ = self._src(origin, ref)
+        v = int(self.s.nearest_vertices(f_, b_)[0])
+        far = float(np.linalg.norm(self.s.positions(faces, bary) - self.xyz(origin), axis=1).max(initial=0.0))
+        local = self._local(v, 2.0 * far + 4 * self.h)
+        if not local.contains_faces(faces).all():
+            local = LocalSurface(self.s, np.concatenate([[v], self.s.nearest_vertices(faces, bary)]),
+                                 4 * self.h)
+        return _vhm_guess(self.s, local, v, f_, b_, d_, faces, bary)
+
+    def transport(self, src, ref, dst):
+        f, b, d = transport(self.s, src, ref, dst)
+        return self.project(dst, d)
+
+    def along(self, a, b, t):
+        """Surface point at fraction t of the geodesic a -> b."""
+        path = shortest_path(self.s, a, b)
+        f0, b0, d0 = path.start_dir
+        res = trace(self.s, [f0], b0[None], d0[None], [t * path.length])
+        return (int(res.faces[0]), res.bary[0])
+
+    def same(self, a, b):
+        return np.linalg.norm(self.xyz(a) - self.xyz(b)) <= 1e-12 * self.h
+
+    def to_json(self, p):
+        return [int(p[0]), [float(x) for x in p[1]]]
+
+    def from_json(self, j):
+        return self.point((j[0], np.asarray(j[1], float)))
+
+    def output(self, verts):
+        return self.s.vertex_points(verts)
+
+
+class _CloudDomain(_Domain):
+    """SPE operations on a PointCloud; a point is an index."""
+
+    def __init__(self, cloud):
+        self.s = cloud
+        self.h = cloud.spacing
+
+    def point(self, p):
+        return int(self.s.check_points([p])[0])
+
+    def xyz(self, p):
+        return self.s.P[p]
+
+    def _frame(self, p, radius=None):
+        idx, solver = self.s.local(p, radius or 12 * self.h)
+        lp = int(np.searchsorted(idx, p))
+        X, Y, N = solver.get_tangent_frames()
+        return idx, solver, lp, X[lp], Y[lp], N[lp]
+
+    def normal(self, p):
+        return self._frame(p)[5]
+
+    def direction_toward(self, p, q):
+        # the chord projected into the tangent plane: on a cloud this is more
+        # reliable than the heat logmap's angle at one far point (measured
+        # 0.25 rad median angular error at r = 20 spacings on a sphere sample)
+        return self.project(p, self.s.P[q] - self.s.P[p])
+
+    def coords(self, origin, ref, radius):
+        idx, solver, lp, X, Y, N = self._frame(origin, radius + 4 * self.h)
+        L = solver.compute_log_map(lp)
+        ref = self.project(origin, ref)
+        a = np.arctan2(ref @ Y, ref @ X)
+        c, s = np.cos(-a), np.sin(-a)
+        C = np.column_stack([c * L[:, 0] - s * L[:, 1], s * L[:, 0] + c * L[:, 1]])
+        dist = solver.compute_distance(lp)
+        return idx, idx, C, dist
+
+    def log(self, origin, ref, points):
+        (idx,) = points
+        far = float(np.linalg.norm(self.s.P[idx] - self.s.P[origin], axis=1).max(initial=0.0))
+        cand, _, C, _ = self.coords(origin, ref, 2 * far + 4 * self.h)
+        pos = np.searchsorted(cand, idx)
+        if (pos >= len(cand)).any() or (cand[np.minimum(pos, len(cand) - 1)] != idx).any():
+            raise ContactEditError("Internal: contact point outside the origin's neighbourhood")
+        c = C[pos]
+        return np.hypot(c[:, 0], c[:, 1]), np.arctan2(c[:, 1], c[:, 0])
+
+    def transport(self, src, ref, dst):
+        d = np.linalg.norm(self.s.P[dst] - self.s.P[src])
+        idx, solver, lp, X, Y, N = self._frame(src, 2 * d + 8 * self.h)
+        ld = np.searchsorted(idx, dst)
+        if ld >= len(idx) or idx[ld] != dst:
+            raise ContactEditError("The destination is too far from the origin")
+        ref = self.project(src, ref)
+        v = solver.transport_tangent_vector(lp, [ref @ X, ref @ Y])[ld]
+        Xs, Ys, _ = solver.get_tangent_frames()[:3]
+        return self.project(dst, v[0] * Xs[ld] + v[1] * Ys[ld])
+
+    def along(self, a, b, t):
+        raise ContactEditError("Interpolating a translation needs connectivity (a mesh): on a point "
+                               "cloud, interpolate rotations only (same origin)")
+
+    def same(self, a, b):
+        return int(a) == int(b)
+
+    def to_json(self, p):
+        return int(p)
+
+    def from_json(self, j):
+        return self.point(int(j))
+
+    def output(self, idx):
+        return np.asarray(idx, np.int64)
+
+
+def _domain(surface):
+    if isinstance(surface, SurfaceMesh):
+        return _MeshDomain(surface)
+    if isinstance(surface, PointCloud):
+        return _CloudDomain(surface)
+    raise ContactEditError("SPE patches live on a SurfaceMesh or a PointCloud")
+
+
+def _points(domain, pts):
+    if isinstance(domain, _MeshDomain):
+        if len(pts) != 2:
+            raise ContactEditError("On a mesh, give contact points as (faces, bary)")
+        return domain.s.check_points(*pts)
+    if len(pts) != 1:
+        raise ContactEditError("On a point cloud, give contact points as point indices")
+    return (domain.s.check_points(pts[0]),)

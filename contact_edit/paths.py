@@ -1,0 +1,164 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Shortest geodesics between two surface points and parallel transport
+along them.
+
+:func:`shortest_path` takes a flip geodesic between the nearest vertices (on
+a local submesh, potpourri3d) as the guess and makes it end exactly at the
+target by Newton shooting (:func:`.geodesics.shoot`), with a fan of start
+angles and lengths when one shot misses; the final trace gives the edge
+crossings (:class:`GeodesicPath`).  :func:`transport` carries a tangent
+direction along that path, leg by leg through waypoints of the flip geodesic
+when one shot cannot hit.  Lengths are in mesh units, angles in radians.
+"""
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.sparse.csgraph import dijkstra
+
+from . import tangent
+from .errors import ContactEditError
+from .geodesics import shoot, trace
+from .local import LocalSurface
+
+
+@dataclass
+class GeodesicPath:
+    """A traced shortest geodesic between two surface points."""
+    points: np.ndarray      # (p,3) polyline: start, edge crossings, end
+    seg_faces: np.ndarray   # (p-1,) face of each segment
+    length: float
+    start_dir: tuple        # (face, bary, dir) at the start, traceable
+    end_dir: np.ndarray     # direction of travel at the end (in the end face)
+    end_face: int
+    error: float            # miss distance at the end (mesh units)
+
+
+def shortest_path(mesh, a, b, tol=0.05):
+    """Shortest geodesic between surface points a=(face, bary) and b.
+
+    A flip geodesic between the nearest vertices (on a local submesh, potpourri3d)
+    gives the guess; Newton shooting from a makes it end exactly at b, and the
+    final trace gives the edge crossings.
+    """
+    fa, ba = mesh.check_points([a[0]], [a[1]])
+    fb, bb = mesh.check_points([b[0]], [b[1]])
+    comp = mesh.components
+    if comp[fa[0]] != comp[fb[0]]:
+        raise ContactEditError("The two points are on separate pieces of the mesh: "
+                               "no geodesic connects them")
+    h = mesh.mean_edge_length
+    pa, pb = mesh.positions(fa, ba)[0], mesh.positions(fb, bb)[0]
+    if np.linalg.norm(pa - pb) <= 1e-9 * h:
+        raise ContactEditError("The two points coincide: pick two different points")
+    va, vb = mesh.nearest_vertices(fa, ba)[0], mesh.nearest_vertices(fb, bb)[0]
+    # ellipse-shaped region around the edge-graph path
+    g = mesh.edge_graph
+    da = dijkstra(g, directed=False, indices=[va], limit=np.inf)[0] if mesh.n_vertices < 20000 else None
+    if da is None:
+        # grow the radius until vb is reached
+        rad = 4.0 * np.linalg.norm(pa - pb) + 4 * h
+        while True:
+            da = dijkstra(g, directed=False, indices=[va], limit=rad)[0]
+            if np.isfinite(da[vb]):
+                break
+            rad *= 2
+    D = float(da[vb])
+    if not np.isfinite(D):
+        raise ContactEditError("No path over the surface connects the two points")
+    db = dijkstra(g, directed=False, indices=[vb], limit=1.3 * D + 6 * h)[0]
+    seeds = np.flatnonzero(np.isfinite(da) & np.isfinite(db) & (da + db <= 1.3 * D + 6 * h))
+    region = LocalSurface(mesh, seeds, 2 * h)
+    X, Y, _ = mesh.face_frames
+    if va != vb:
+        poly = region.flip_path(va, vb)
+        seglen = np.linalg.norm(np.diff(poly, axis=0), axis=1)
+        cum = np.concatenate([[0.0], np.cumsum(seglen)])
+        look = min(3 * h, 0.5 * cum[-1])
+        j = min(int(np.searchsorted(cum, look)), len(poly) - 1)
+        aim = poly[j] - pa
+        r0 = float(cum[-1] - cum[j] + np.linalg.norm(poly[j] - pa) + np.linalg.norm(pb - poly[-1]))
+    else:
+        aim = pb - pa
+        r0 = float(np.linalg.norm(aim))
+    sf, sb, sd = tangent.project_direction(mesh, fa, ba, aim[None])
+    r, th, err = shoot(mesh, sf, sb, sd, fb, bb, np.array([r0]), np.array([0.0]))
+    if err[0] > tol * h:
+        r2, th2, err2 = shoot(mesh, sf, sb, sd, fb, bb)    # retry from the chord
+        if err2[0] < err[0]:
+            r, th, err = r2, th2, err2
+    if err[0] > tol * h:
+        r, th, err = _sweep(mesh, sf, sb, sd, fb, bb, r0, (r, th, err))
+    if err[0] > tol * h:
+        raise ContactEditError(
+            f"Could not trace a geodesic between the points (missed by {err[0] / h:.2f} edge lengths)")
+    f0, b0, d0 = tangent.rotate(mesh, sf, sb, sd, th)
+    res = trace(mesh, f0, b0, d0, r, paths=True)
+    pts, segf = res.paths[0]
+    return GeodesicPath(pts, segf, float(res.length[0]), (int(f0[0]), b0[0], d0[0]),
+                        res.dirs[0], int(res.faces[0]), float(err[0]))
+
+
+def _sweep(mesh, sf, sb, sd, fb, bb, r0, best, angles=(0.15, 0.35, 0.7, 1.2)):
+    """Shoot from a fan of start angles around the guess (both sides) and
+    from 0.8 / 1.2 x its length: the shot that lands closest.  For the pairs
+    one Newton shot from the flip-path direction misses (saddles, coarse or
+    strongly curved meshes)."""
+    th0 = np.concatenate([[a, -a] for a in angles] + [[0.0, 0.0]])
+    rr = np.full(len(th0), float(r0))
+    rr[-2:] *= (0.8, 1.2)
+    k = len(th0)
+    r, th, err = shoot(mesh, np.repeat(sf, k), np.repeat(sb, k, axis=0), np.repeat(sd, k, axis=0),
+                       np.repeat(fb, k), np.repeat(bb, k, axis=0), rr, th0)
+    j = int(np.argmin(err))
+    if err[j] < best[2][0]:
+        return r[j:j + 1], th[j:j + 1], err[j:j + 1]
+    return best
+
+
+def transport(mesh, src, direction, dst):
+    """Parallel-transport a tangent direction from surface point src to dst
+    along the shortest geodesic.  ``src``/``dst`` are (face, bary); returns
+    (face, bary, dir) at dst with dir traceable (in the face it points into).
+    A long path that one shot cannot hit (e.g. from one finger to the next)
+    is split at waypoints of the edge-flip geodesic and transported leg by leg."""
+    try:
+        return _transport_leg(mesh, src, direction, dst)
+    except ContactEditError:
+        pts = _waypoints(mesh, src, dst)
+    f, b, d = src[0], np.asarray(src[1], float), np.asarray(direction, float)
+    for w in pts[1:]:
+        f, b, d = _transport_leg(mesh, (f, b), d, w, tol=0.5)   # a leg may end a hair off
+    return f, b, d
+
+
+def _waypoints(mesh, a, b, legs=10):
+    """Surface points along the edge-flip geodesic a -> b (a and b included)."""
+    fa, ba = mesh.check_points([a[0]], [a[1]])
+    fb, bb = mesh.check_points([b[0]], [b[1]])
+    va, vb = mesh.nearest_vertices(fa, ba)[0], mesh.nearest_vertices(fb, bb)[0]
+    d = dijkstra(mesh.edge_graph, directed=False, indices=[va], limit=np.inf)[0]
+    db = dijkstra(mesh.edge_graph, directed=False, indices=[vb], limit=np.inf)[0]
+    D = float(d[vb])
+    if not np.isfinite(D):
+        raise ContactEditError("No path over the surface connects the two points")
+    h = mesh.mean_edge_length
+    seeds = np.flatnonzero(d + db <= 1.3 * D + 6 * h)
+    poly = LocalSurface(mesh, seeds, 2 * h).flip_path(va, vb)
+    cum = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(poly, axis=0), axis=1))])
+    ts = np.linspace(0, cum[-1], legs + 1)[1:-1]
+    idx = np.searchsorted(cum, ts)
+    wf, wb = mesh.closest_points(poly[np.clip(idx, 0, len(poly) - 1)])
+    return [(int(fa[0]), ba[0])] + [(int(x), y) for x, y in zip(wf, wb)] + [(int(fb[0]), bb[0])]
+
+
+def _transport_leg(mesh, src, direction, dst, tol=0.05):
+    path = shortest_path(mesh, src, dst, tol=tol)
+    f0, b0, d0 = path.start_dir
+    sf = np.array([src[0]])
+    sb = np.asarray(src[1], float).reshape(1, 3)
+    psi = tangent.signed_angle(mesh, np.array([f0]), b0[None], d0[None], sf,
+                               np.asarray(direction, float).reshape(1, 3))
+    ef = np.array([path.end_face])
+    eb = np.clip(mesh.barycentric(ef, path.points[-1:]), 0, None)
+    eb /= eb.sum()
+    return tuple(x[0] for x in tangent.rotate(mesh, ef, eb, path.end_dir[None], psi))
