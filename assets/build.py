@@ -26,6 +26,14 @@ from assets.objects import OBJECTS                                      # noqa: 
 PLACEMENT = {"CE_Mug": (0.0, 0.10, -0.16), "CE_Box": (0.16, 0.10, -0.16),
              "CE_Sphere": (-0.16, 0.10, -0.16), "CE_Cylinder": (0.30, 0.10, -0.16),
              "CE_Scissors": (-0.30, 0.10, -0.16), "CE_Rock": (0.0, 0.28, -0.16)}
+# the saved 3D views (every VIEW_3D of every workspace): the hand and the mug
+# filling the view, seen from below the palm in a 3/4 view from the thumb side
+# and the wrist (direction from the target toward the eye, world Z up)
+VIEW_TARGETS = ("CE_Hand", "CE_Mug")
+VIEW_FROM = (-0.45, -0.75, -0.55)
+VIEW_FILL = 0.85           # the targets span this much of the view's limiting dimension
+VIEW_CLIP = (0.001, 100.0)  # metres: a 20 cm hand seen from 30 cm
+VIEW_SENSOR = 72.0         # mm: Blender's viewport frames lens / (36 mm * 2) (CAMERA_PARAM_ZOOM_INIT_PERSP)
 COLORS = {"CE_Hand": (0.80, 0.58, 0.47), "CE_Mug": (0.25, 0.42, 0.72), "CE_Box": (0.75, 0.6, 0.3),
           "CE_Sphere": (0.6, 0.25, 0.25), "CE_Cylinder": (0.4, 0.6, 0.4),
           "CE_Scissors": (0.2, 0.2, 0.25), "CE_Rock": (0.5, 0.48, 0.45)}
@@ -144,6 +152,55 @@ def build_scene(bpy, core, spec=None):
     return info
 
 
+def view_focal(lens, width, height):
+    """(fx, fy): a 3D View's perspective scale in normalized device
+    coordinates; the sensor spans the longer side of the region (AUTO fit)."""
+    f = 2.0 * lens / VIEW_SENSOR
+    return (f, f * width / height) if width >= height else (f * height / width, f)
+
+
+def frame_views(bpy, targets=VIEW_TARGETS, direction=VIEW_FROM, fill=VIEW_FILL, clip=VIEW_CLIP):
+    """Point every VIEW_3D space of every screen at ``targets``: a
+    perspective view from ``direction`` (world Z up) at the distance where
+    the targets' vertices span ``fill`` of the area's limiting dimension,
+    centred on them.  Returns the number of views set."""
+    from mathutils import Vector
+    P = []
+    for n in targets:
+        obj = bpy.data.objects[n]
+        V = np.empty(3 * len(obj.data.vertices))
+        obj.data.vertices.foreach_get("co", V)
+        M = np.array(obj.matrix_world)
+        P.append(V.reshape(-1, 3) @ M[:3, :3].T + M[:3, 3])
+    P = np.vstack(P)
+    rot = Vector(direction).normalized().to_track_quat("Z", "Y")
+    R = np.array(rot.to_matrix())                   # columns: the view's x, y and z (toward the eye)
+    n = 0
+    for screen in bpy.data.screens:
+        for area in screen.areas:
+            for space in area.spaces:
+                if space.type != "VIEW_3D":
+                    continue
+                fx, fy = view_focal(space.lens, max(area.width, 1), max(area.height, 1))
+                centre = (P.min(axis=0) + P.max(axis=0)) / 2
+                for _ in range(4):                  # centre the projected extent
+                    Q = (P - centre) @ R
+                    dist = float(np.max(Q[:, 2] + np.maximum(fx * np.abs(Q[:, 0]), fy * np.abs(Q[:, 1])) / fill))
+                    depth = dist - Q[:, 2]
+                    x, y = fx * Q[:, 0] / depth, fy * Q[:, 1] / depth
+                    centre = centre + R @ [(x.max() + x.min()) / 2 * dist / fx, (y.max() + y.min()) / 2 * dist / fy, 0]
+                Q = (P - centre) @ R
+                dist = float(np.max(Q[:, 2] + np.maximum(fx * np.abs(Q[:, 0]), fy * np.abs(Q[:, 1])) / fill))
+                r3d = space.region_3d
+                r3d.view_perspective = "PERSP"
+                r3d.view_location = centre.tolist()
+                r3d.view_rotation = rot
+                r3d.view_distance = dist
+                space.clip_start, space.clip_end = clip
+                n += 1
+    return n
+
+
 def _genus(mesh):
     E = mesh.n_faces * 3 // 2
     chi = len(mesh.V) - E + mesh.n_faces
@@ -161,6 +218,7 @@ def main(argv=None):
     t0 = time.perf_counter()
     bpy.ops.wm.read_factory_settings(use_empty=True)
     info = build_scene(bpy, core)
+    info["views"] = frame_views(bpy)
     bpy.ops.wm.save_as_mainfile(filepath=str(pathlib.Path(args.out).resolve()), compress=True)
     for k, v in info.items():
         print(f"{k:12s} {v}")

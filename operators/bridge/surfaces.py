@@ -137,15 +137,16 @@ class PosedSurface:
 
     # -- picking ---------------------------------------------------------
     def closest(self, world_points):
-        """Rest surface points (faces, bary) under world points on the posed
-        surface (closest posed point; exact for points on the surface)."""
+        """SurfacePoints (faces, bary) on the rest mesh under world points on
+        the posed surface (closest posed point; exact for points on it)."""
         import igl
+        from ...contact_edit.points import SurfacePoints
         P = self.to_local(world_points)
         if not self.exact:
-            return self.rest.closest_points(P)
+            return SurfacePoints(*self.rest.closest_points(P))
         _d, I, C = igl.point_mesh_squared_distance(P, self.V, self.F)
         faces = np.asarray(I, np.int64).ravel()
-        return faces, _barycentric(self.V, self.F, faces, np.asarray(C, float).reshape(-1, 3))
+        return SurfacePoints(faces, _barycentric(self.V, self.F, faces, np.asarray(C, float).reshape(-1, 3)))
 
     def from_hit(self, polygon, local_point):
         """(face, bary) of a ray hit on the evaluated mesh: its polygon index

@@ -115,12 +115,15 @@ def pair_indices(item):
 
 
 def surface_points(obj, item):
-    """(faces, bary) of the stored points on the rest mesh; patches written
-    before these were stored are located from their rest positions."""
+    """SurfacePoints (faces, bary) of the stored points on the rest mesh;
+    patches written before these were stored are located from their rest
+    positions."""
+    from ...contact_edit.points import SurfacePoints
     faces = _get(item, "face", np.int32).astype(np.int64)
     if len(faces) and (faces.min() < 0 or faces.max() >= surface(obj).n_faces):
-        return surface(obj).closest_points(positions(item))
-    return faces, _get(item, "bary", np.float32, 3).astype(float)
+        return SurfacePoints(*surface(obj).closest_points(positions(item)))
+    bary = _get(item, "bary", np.float32, 3).astype(float)
+    return SurfacePoints(faces, bary / bary.sum(axis=1, keepdims=True))
 
 
 # ---------------------------------------------------------------- writing

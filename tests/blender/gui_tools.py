@@ -5,19 +5,20 @@ driver for one input action at a time (screen coordinates computed from the
 3D view), waits for Blender to process it, and records the stored patch data:
 
 1. paint a stroke on the index fingertip pad with the Paint Contact tool;
-2. drag the patch (Shift+Alt+D) onto the middle fingertip;
-3. rotate it with the disk (drag around the dial);
-4. bend it with a bend disk;
-5. transfer it onto the mug with two clicks (Shift+Alt+T);
+2. pick the Select Box tool (the disks hide under Paint Contact) and drag
+   the patch (the contact_edit.drag key of operators/ui/keymap.py KEYS,
+   read at run time) onto the middle fingertip;
+3. rotate it with the disk (drag around the dial; its radius from
+   operators/ui/gizmos.disk_radius);
+4. bend it with a bend disk (0.6 x that radius);
+5. transfer it onto the mug with two clicks (the contact_edit.transfer key);
 6. undo (Ctrl+Z) and redo (Ctrl+Shift+Z) the transfer.
 
 The state JSON (path after '--') holds the requests and the records."""
 import json
 import math
-import os
 import pathlib
 import sys
-import time
 
 import addon_utils
 import bpy
@@ -27,29 +28,10 @@ ROOT = pathlib.Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "scripts"))
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
-from gui_common import save_state, state_path, view3d  # noqa: E402
+from gui_common import (MOD, Runner, addon_key, count_edits, dial_path, disks, free_angle,  # noqa: E402
+                        set_tool, state_path, to_screen, view3d)
 STATE = state_path("/tmp/ce_gui_tools.json")
-MOD = "bl_ext.user_default.contact_edit"
-S = {"step": "boot", "records": {}, "log": [], "request": None}
-T0 = time.time()
 CTX = {}
-
-
-def save():
-    save_state(STATE, S)
-
-
-
-def to_screen(P):
-    """World points -> X11 screen pixels (origin top-left)."""
-    from bpy_extras.view3d_utils import location_3d_to_region_2d
-    win, area, region = view3d()
-    r3d = area.spaces.active.region_3d
-    out = []
-    for p in np.atleast_2d(P):
-        xy = location_3d_to_region_2d(region, r3d, tuple(p))
-        out.append([int(region.x + xy[0]), int(win.height - (region.y + xy[1]))])
-    return out
 
 
 def look(target, up_from_below=True, distance=0.12):
@@ -85,18 +67,7 @@ def record(name):
                    start_angle=json.loads(it.axis_json)["start_angle"],
                    turning_sum=float(np.abs(json.loads(it.axis_json)["turning"]).sum()),
                    paired=it.paired_object.name if it.paired_object else None)
-    S["records"][name] = rec
-
-
-def request(kind, **kw):
-    S["request"] = dict(id=len(S["log"]) + 1, kind=kind, **kw)
-    S["log"].append(S["request"]["id"])
-    CTX["asked"] = time.time()
-
-
-def answered():
-    r = S["request"]
-    return r is not None and os.path.exists(f"{STATE}.done{r['id']}") and time.time() - CTX["asked"] > 0.5
+    R.S["records"][name] = rec
 
 
 def setup():
@@ -124,19 +95,14 @@ def setup():
         return P + 0.02 * b["z"]
     mesh = CTX["patches"].surface(hand)
     CTX["pad"] = lambda name, t: mesh.positions(*mesh.closest_points(pad(name, t)))
-    win, area, region = view3d()
-    with bpy.context.temp_override(window=win, area=area, region=region):
-        bpy.ops.wm.tool_set_by_id(name="contact_edit.paint_tool")
+    set_tool("contact_edit.paint_tool")
     bpy.context.scene.contact_edit_ui.brush_radius = 0.004
+    count_edits(R.S.setdefault("edits", []))
     look(CTX["pad"]("middle.03", [0.5])[0] + [-0.009, 0, 0])
 
 
-STEPS = []
-
-
-def step(fn):
-    STEPS.append(fn)
-    return fn
+R = Runner(STATE, setup)
+request, step = R.request, R.step
 
 
 @step
@@ -148,12 +114,14 @@ def paint():
 @step
 def drag():
     record("paint")
+    set_tool("builtin.select_box")        # the disks are hidden while Paint Contact is active
     dst = CTX["pad"]("middle.03", [0.5])
     CTX["drag_target"] = dst[0].tolist()
     src = to_screen(np.array(record_a1()))[0]
     path = [src] + [[int(src[0] + (d[0] - src[0]) * t), int(src[1] + (d[1] - src[1]) * t)]
                     for d in to_screen(dst) for t in np.linspace(0.2, 1.0, 5)]
-    request("key_then_path", key="shift+alt+d", path=path, click=True, shot="tools_2_drag.png")
+    request("key_then_path", key=addon_key("contact_edit.drag")[0], path=path, click=True,
+            shot="tools_2_drag.png")
 
 
 def record_a1():
@@ -164,45 +132,30 @@ def record_a1():
     return [(M[:3, :3] @ a[0] + M[:3, 3]).tolist()]
 
 
-def dial_path(center, normal, radius, a0, a1, n=8):
-    t = np.cross(normal, [1.0, 0, 0]) if abs(normal[0]) < 0.9 else np.cross(normal, [0, 1.0, 0])
-    t /= np.linalg.norm(t)
-    u = np.cross(normal, t)
-    ang = np.linspace(a0, a1, n)
-    return np.asarray(center) + radius * (np.cos(ang)[:, None] * t + np.sin(ang)[:, None] * u)
-
-
 @step
 def rotate():
     record("drag")
-    hand, items = hand_patch()
-    p = CTX["patches"].read(hand, items[0])
-    st = p.axis_state()
-    c = p.mesh.positions(st.faces[:1], st.bary[:1])[0]
-    n = p.mesh.normals(st.faces[:1], st.bary[:1])[0]
-    h = p.mesh.mean_edge_length
-    radius = max(8 * h, 0.004) * bpy.context.scene.contact_edit_ui.disk_size
-    pts = dial_path(c, n, radius, 0.0, 1.2)
-    request("drag", path=to_screen(pts), shot="tools_3_rotate.png")
+    ds = disks(hand_patch()[0])
+    a, clear = free_angle(ds[0], ds[1:])              # press where no bend disk's ring is near
+    _k, c, n, radius = ds[0]
+    path = to_screen(dial_path(c, n, radius, a, a + 1.2))
+    R.S["records"]["rotate_disk"] = dict(center=c.tolist(), radius=radius, clearance=clear, path=path)
+    request("drag", path=path, shot="tools_3_rotate.png")
 
 
 @step
 def bend():
     record("rotate")
-    hand, items = hand_patch()
-    p = CTX["patches"].read(hand, items[0])
-    st = p.axis_state()
-    m = len(st.faces)
-    ks = sorted(set(np.linspace(1, m - 2, min(4, m - 2)).astype(int).tolist())) if m >= 3 else []
-    if not ks:
+    ds = disks(hand_patch()[0])
+    if len(ds) < 2:
         request("noop")
         return
-    k = ks[len(ks) // 2]
-    c = p.mesh.positions(st.faces[k:k + 1], st.bary[k:k + 1])[0]
-    n = p.mesh.normals(st.faces[k:k + 1], st.bary[k:k + 1])[0]
-    h = p.mesh.mean_edge_length
-    radius = 0.6 * max(8 * h, 0.004) * bpy.context.scene.contact_edit_ui.disk_size
-    request("drag", path=to_screen(dial_path(c, n, radius, 0.0, 0.8)), shot="tools_4_bend.png")
+    j = 1 + (len(ds) - 1) // 2                          # a bend disk in the middle of the axis
+    a, clear = free_angle(ds[j], ds[:j] + ds[j + 1:])
+    _k, c, n, radius = ds[j]
+    path = to_screen(dial_path(c, n, radius, a, a + 0.8))
+    R.S["records"]["bend_disk"] = dict(k=ds[j][0], radius=radius, clearance=clear, path=path)
+    request("drag", path=path, shot="tools_4_bend.png")
 
 
 @step
@@ -220,7 +173,8 @@ def transfer():
 def transfer_clicks():
     # side view of the mug: click on its wall twice
     pts = to_screen(np.array(CTX["mug_clicks"]))
-    request("key_then_clicks", key="shift+alt+t", points=pts, shot="tools_5_transfer.png")
+    request("key_then_clicks", key=addon_key("contact_edit.transfer")[0], points=pts,
+            shot="tools_5_transfer.png")
 
 
 @step
@@ -238,34 +192,6 @@ def redo():
 @step
 def finish():
     record("redo")
-    S["step"] = "done"
 
 
-def tick():
-    try:
-        if S["step"] == "boot":
-            if time.time() - T0 < 3.0:
-                return 0.2
-            setup()
-            S["step"] = 0
-            CTX["asked"] = 0
-        elif isinstance(S["step"], int):
-            if S["request"] is None or answered():
-                i = S["step"]
-                if i < len(STEPS):
-                    S["step"] = i + 1
-                    STEPS[i]()
-        elif S["step"] == "done" and os.path.exists(STATE + ".quit"):
-            bpy.ops.wm.quit_blender()
-            return None
-        save()
-    except Exception:
-        import traceback
-        S["error"] = traceback.format_exc()
-        S["step"] = "error"
-        save()
-        return None
-    return 0.25
-
-
-bpy.app.timers.register(tick, first_interval=1.0)
+R.start()

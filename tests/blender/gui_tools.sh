@@ -1,12 +1,20 @@
 #!/bin/bash
-# Usage: gui_tools.sh STATE.json SHOT_DIR
-# Inside the chroot under xvfb-run: start Blender with gui_tools.py and
-# perform the input actions it requests (xdotool), one at a time.
+# Usage: gui_tools.sh STATE.json SHOT_DIR [SCRIPT.py]
+# Inside the chroot under xvfb-run: start Blender with SCRIPT.py (default
+# gui_tools.py; gui_posed.py uses it too) and perform the input actions it
+# requests (xdotool), one at a time:
+#   drag   {path}: press at path[0], move through the rest, release
+#   key_then_path {key, path, click}: mouse at path[0], key, move, [click]
+#   key_then_clicks {key, points}: mouse at points[0], key, click each point
+#   key    {key, [at]}: mouse at `at` (default the viewport), key
+#   hover  {path}: move through path, rest there
+# then a screenshot when the request names a `shot`, and STATE.done<id>.
 set -u
 STATE=${1:-/tmp/ce_gui_tools.json}
 SHOTS=${2:-/tmp}
+SCRIPT=${3:-gui_tools.py}
 rm -f "$STATE" "$STATE".done* "$STATE.quit"
-blender --factory-startup --python "$(dirname "$0")/gui_tools.py" -- "$STATE" > "$STATE.log" 2>&1 &
+blender --factory-startup --python "$(dirname "$0")/$SCRIPT" -- "$STATE" > "$STATE.log" 2>&1 &
 BPID=$!
 for i in $(seq 1 100); do xdotool search --name "Blender" >/dev/null 2>&1 && break; sleep 0.2; done
 sleep 1.5; xdotool mousemove 300 860 click 1; sleep 0.5
@@ -44,7 +52,13 @@ for i in $(seq 1 1200); do
       done
       sleep 1.5;;
     key)
-      xdotool mousemove 600 450; sleep 0.3; xdotool key $(q "r['key']"); sleep 1.5;;
+      read -r X Y < <(q "' '.join(map(str, r.get('at', [600, 450])))")
+      xdotool mousemove $X $Y; sleep 0.3; xdotool key $(q "r['key']"); sleep 1.5;;
+    hover)
+      for p in $(q "' '.join('%d,%d' % tuple(p) for p in r['path'])"); do
+        xdotool mousemove ${p%,*} ${p#*,}; sleep 0.4
+      done
+      sleep 1.0;;
     *)
       sleep 1.5;;
   esac
