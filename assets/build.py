@@ -6,6 +6,9 @@ Holds the armature ``CE_HandRig`` with its skinned mesh ``CE_Hand``
 (Armature modifier, normalized vertex groups, Limit Rotation constraints)
 and the objects CE_Box, CE_Sphere, CE_Cylinder, CE_Mug, CE_Scissors,
 CE_Rock.  Everything is generated: ``assets/hand.py``, ``assets/objects.py``.
+The saved 3D Views of every workspace look at the hand and the mug from
+below the palm, at a distance that fills the view, with a 1 mm near clip
+(``frame_views``; tests/bpy_module/test_ui.py checks the framing).
 """
 import argparse
 import pathlib

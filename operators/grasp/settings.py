@@ -8,7 +8,8 @@ from ...solvers.defaults import CONTACTS, GRASP
 
 METHOD_ITEMS = [
     ("LD_SLSQP", "SLSQP", "NLopt SLSQP with the analytic gradient (default, fastest)"),
-    ("LM", "Levenberg-Marquardt", "Least squares on the residuals (mujoco.minimize), analytic Jacobian"),
+    ("LM", "Levenberg-Marq.", "Levenberg-Marquardt: least squares on the residuals (mujoco.minimize), "
+                              "analytic Jacobian"),
     ("LD_LBFGS", "L-BFGS", "NLopt L-BFGS with the analytic gradient"),
     ("LD_MMA", "MMA", "NLopt MMA with the analytic gradient"),
     ("LN_BOBYQA", "BOBYQA", "NLopt BOBYQA, derivative-free (slow)"),
