@@ -3,8 +3,8 @@
 (thesis 5.3.2), on the posed surface the artist sees.  The disks are sized
 to the patch (its radius around the axis, times the Disk Size setting; a
 larger disk turns the same mouse motion into a finer rotation), grab only
-on their ring, and are hidden while the Paint Contact tool is active so a
-stroke over a patch paints.  Dragging a dial rotates (bends) the patch
+on their ring, are laid out so that no two rings cross, and are hidden
+while the Paint Contact tool is active so a stroke over a patch paints.  Dragging a dial rotates (bends) the patch
 live; an undo step is pushed once the dial rests."""
 import bpy
 import numpy as np
@@ -26,6 +26,37 @@ def _frame(obj, P, N, radius):
     p = W @ Vector(tuple(P))
     t, b, n = ((W.to_3x3() @ v).normalized() * radius for v in (t, b, n))
     return Matrix(((t.x, b.x, n.x, p.x), (t.y, b.y, n.y, p.y), (t.z, b.z, n.z, p.z), (0.0, 0.0, 0.0, 1.0)))
+
+
+BEND_RATIO = 0.45          # bend disk radius / rotate disk radius
+MAX_BENDS = 4
+
+
+def disk_layout(centres, radius):
+    """[(axis point k, radius)] of the rotate disk (k = 0, ``radius``) and up
+    to MAX_BENDS bend disks at intermediate axis points, chosen along the
+    axis so that no two rings cross or run closer than a quarter of a bend
+    disk's radius (a press on a ring then grabs that disk only).
+    ``centres``: (m, 3) axis points in the frame of ``radius``."""
+    C = np.asarray(centres, float)
+    m = len(C)
+    out = [(0, float(radius))]
+    if m < 3:
+        return out
+    rb = BEND_RATIO * float(radius)
+    for k in np.unique(np.linspace(1, m - 2, min(4 * MAX_BENDS, m - 2)).round().astype(int)):
+        ok = True
+        for j, rj in out:
+            d = float(np.linalg.norm(C[k] - C[j]))
+            gap = d - (rb + rj) if d >= rb + rj else abs(rj - rb) - d
+            if gap < 0.25 * rb:
+                ok = False
+                break
+        if ok:
+            out.append((int(k), rb))
+        if len(out) > MAX_BENDS:
+            break
+    return out
 
 
 def disk_radius(patch, disk_size, scale=1.0):
@@ -107,8 +138,9 @@ class CONTACTEDIT_GGT_patch(bpy.types.GizmoGroup):
         scale = disk_radius(p, context.scene.contact_edit_ui.disk_size, s)
         self.rot.matrix_basis = _frame(ob, P[0], N[0], scale)
         self.rot.scale_basis = 1.0
-        m = len(P)
-        want = [] if m < 3 else sorted(set(np.linspace(1, m - 2, min(4, m - 2)).astype(int).tolist()))
+        from ..bridge.mesh import transform
+        layout = disk_layout(transform(ob.matrix_world, P), scale)[1:]      # world-sized rings
+        want = [k for k, _ in layout]
         while len(self.bends) < len(want):
             gz = self.gizmos.new("GIZMO_GT_dial_3d")
             gz.use_draw_scale = False
@@ -122,7 +154,7 @@ class CONTACTEDIT_GGT_patch(bpy.types.GizmoGroup):
             gz.hide = False
             k = want[j]
             st[1] = k
-            gz.matrix_basis = _frame(ob, P[k], N[k], 0.6 * scale)
+            gz.matrix_basis = _frame(ob, P[k], N[k], layout[j][1])
             gz.scale_basis = 1.0
 
             def make(st=st):

@@ -199,9 +199,9 @@ def _draw_brush(*args):
     sh = _shader("POLYLINE_UNIFORM_COLOR")
     idx = np.repeat(np.arange(len(ring)), 2)[1:-1].reshape(-1, 2)
     P = np.zeros((len(ring), 3), np.float32)
-    P[:, :2] = ring
+    P[:, :2] = ring + [region.x, region.y]              # a cursor callback draws in window pixels
     batch = batch_for_shader(sh, "LINES", {"pos": P}, indices=idx.tolist())
-    sh.uniform_float("viewportSize", (region.width, region.height))
+    sh.uniform_float("viewportSize", (ctx.window.width, ctx.window.height))
     sh.uniform_float("lineWidth", 1.5)
     sh.uniform_float("color", (1.0, 1.0, 1.0, 0.9))
     gpu.state.blend_set("ALPHA")

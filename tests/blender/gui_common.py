@@ -255,9 +255,9 @@ def count_edits(log):
 # ---------------------------------------------------------------- the disks
 def disks(obj):
     """[(k, centre, normal, world radius)] of the active patch's rotate disk
-    (k = 0) and bend disks (intermediate axis points k, 0.6 x the radius),
-    placed as operators/ui/gizmos.py places them: on the posed surface,
-    radius from gizmos.disk_radius."""
+    (k = 0) and bend disks (intermediate axis points k), placed by the
+    installed gizmos.disk_layout on the posed surface, radius from
+    gizmos.disk_radius."""
     import importlib
     patches = importlib.import_module(MOD + ".operators.store.patches")
     gizmos = importlib.import_module(MOD + ".operators.ui.gizmos")
@@ -270,9 +270,7 @@ def disks(obj):
     N = posed.face_normals(st.faces) @ M.T
     N /= np.linalg.norm(N, axis=1, keepdims=True)
     r = gizmos.disk_radius(p, bpy.context.scene.contact_edit_ui.disk_size, posed.scale)
-    m = len(C)
-    want = [] if m < 3 else sorted(set(np.linspace(1, m - 2, min(4, m - 2)).astype(int).tolist()))
-    return [(0, C[0], N[0], r)] + [(k, C[k], N[k], 0.6 * r) for k in want]
+    return [(k, C[k], N[k], rk) for k, rk in gizmos.disk_layout(C, r)]
 
 
 def free_angle(disk, others, n=72):

@@ -296,3 +296,24 @@ def test_the_rest_surface_survives_posing_but_not_mesh_edits(posed):
     bpy.context.view_layer.update()
     m1 = patches.surface(hand)
     assert m1 is not m0 and abs(m1.V.max() / m0.V.max() - 1.001) < 1e-6
+
+
+def test_the_disks_rings_do_not_cross(posed):
+    """Disks sized to the patch on a long (two-pad) patch: a rotate disk and
+    bend disks whose rings keep clear of each other, so a press grabs one."""
+    from contact_edit_ext.operators.ui import gizmos
+    hand, _ = posed
+    paint(hand, np.vstack([posed_stroke("index.03"), posed_stroke("index.02")[::-1]]))
+    p = patches.read(hand, hand.contact_edit.patches[0])
+    st = p.axis_state()
+    ps = PosedSurface(hand)
+    C = ps.world(st.faces, st.bary)
+    r = gizmos.disk_radius(p, 1.0, ps.scale)
+    assert 0.5 * RADIUS < r < 3 * RADIUS                  # sized to the patch, not to the mesh
+    disks = gizmos.disk_layout(C, r)
+    assert disks[0] == (0, r) and len(disks) >= 2
+    for i, (ki, ri) in enumerate(disks):
+        for kj, rj in disks[i + 1:]:
+            d = np.linalg.norm(C[ki] - C[kj])
+            gap = d - ri - rj if d >= ri + rj else abs(ri - rj) - d
+            assert gap >= 0.25 * gizmos.BEND_RATIO * r - 1e-12
