@@ -1,5 +1,6 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Load the extension root as a package by path, without bpy (DESIGN.md 2).
+"""Load the extension root as a package by path, without bpy: the core and the
+solvers import no bpy, so other tools can use them outside Blender too.
 
 Used by the tests, the demo and the benchmarks: ``load_extension()`` returns
 the package, after which ``contact_edit_ext.contact_edit`` imports normally.

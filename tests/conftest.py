@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Load the extension root as a package by path (DESIGN.md section 2)."""
+"""Load the extension root as a package by path (the core and the solvers import no bpy)."""
 import pathlib
 import sys
 

@@ -76,6 +76,22 @@ def ray_hits(obj, pixels):
     return out
 
 
+def empty_pixel():
+    """An X11 pixel of the 3D view where the mouse ray hits no object."""
+    from bpy_extras import view3d_utils
+    win, area, region = view3d()
+    r3d = area.spaces.active.region_3d
+    dg = bpy.context.evaluated_depsgraph_get()
+    for fx, fy in ((0.08, 0.15), (0.92, 0.15), (0.08, 0.85), (0.92, 0.85), (0.5, 0.1), (0.5, 0.9)):
+        px = [int(region.x + fx * region.width), int(win.height - (region.y + (1 - fy) * region.height))]
+        xy = region_xy(px)
+        o = view3d_utils.region_2d_to_origin_3d(region, r3d, xy)
+        d = view3d_utils.region_2d_to_vector_3d(region, r3d, xy)
+        if not bpy.context.scene.ray_cast(dg, o, d)[0]:
+            return px
+    raise RuntimeError("no empty pixel in the 3D view")
+
+
 def look_along(target, direction, up, distance):
     """Perspective view centred on ``target``, looking along ``direction``
     (world), ``up`` (world) pointing up on the screen."""

@@ -14,7 +14,9 @@ b. brush radius 9 mm: a stroke of the same screen length on the middle
    fingertip pad (a new patch); the brush circle's pixel radius (overlay
    STATS) is read with the mouse resting on the index pad before each;
 c. with the index patch active and Paint Contact still the tool, a stroke
-   that starts on (and follows) its rotate disk's ring: it paints;
+   that starts on (and follows) its rotate disk's ring: it paints; then a
+   plain click on the pad paints a dab (no "stroke is empty" popup, so the
+   next shortcut, d, still works);
 d. Select Box tool, the drag key (KEYS: contact_edit.drag), the mouse in
    steps to another point of the posed index pad, click;
 e. a drag around the rotate disk's ring (Select Box): the patch turns;
@@ -302,6 +304,21 @@ def stroke_on_disk():
     request("drag", path=best[1], shot="posed_4_paint_over_disk.png")
 
 
+# ---------------------------------------------------------------- c2. a plain click paints a dab
+@step
+def dab():
+    ob = hand()
+    items = ob.contact_edit.patches
+    rec("c", patches_before=CTX["n2"], patches=len(items), axis_unchanged=items[0].axis_json == CTX["c_axis"],
+        new_points=len(items[ob.contact_edit.active_index].points))
+    px = to_screen(CTX["pad"]("index.03", [0.5]))
+    hit = ray_hits(ob, px)[0]
+    if hit is None:
+        raise RuntimeError(f"the dab pixel {px[0]} misses the hand")
+    CTX["dab"] = dict(hit=hit, before=len(items))
+    request("drag", path=px, shot="posed_4b_dab.png")         # press and release in place
+
+
 # ---------------------------------------------------------------- d. drag on the posed hand
 def a1_world(item=None):
     pk = mod("store.patches")
@@ -314,8 +331,9 @@ def a1_world(item=None):
 def drag():
     ob = hand()
     items = ob.contact_edit.patches
-    rec("c", patches_before=CTX["n2"], patches=len(items), axis_unchanged=items[0].axis_json == CTX["c_axis"],
-        new_points=len(items[ob.contact_edit.active_index].points))
+    W = posed().world(*mod("store.patches").surface_points(ob, items[ob.contact_edit.active_index]))
+    rec("dab", patches_before=CTX["dab"]["before"], patches=len(items), points=len(W), radius=ui().brush_radius,
+        max_to_click_mm=1e3 * float(np.linalg.norm(W - np.asarray(CTX["dab"]["hit"]), axis=1).max()))
     set_tool(SELECT)
     ob.contact_edit.active_index = 0
     a1 = a1_world()

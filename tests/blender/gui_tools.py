@@ -29,7 +29,7 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "scripts"))
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 from gui_common import (MOD, Runner, addon_key, count_edits, dial_path, disks, free_angle,  # noqa: E402
-                        set_tool, state_path, to_screen, view3d)
+                        empty_pixel, set_tool, state_path, to_screen, view3d)
 STATE = state_path("/tmp/ce_gui_tools.json")
 CTX = {}
 
@@ -171,8 +171,9 @@ def transfer():
 
 @step
 def transfer_clicks():
-    # side view of the mug: click on its wall twice
-    pts = to_screen(np.array(CTX["mug_clicks"]))
+    # side view of the mug: a click on empty space first (the tool says so in
+    # the status bar and waits), then two on its wall
+    pts = [empty_pixel()] + to_screen(np.array(CTX["mug_clicks"]))
     request("key_then_clicks", key=addon_key("contact_edit.transfer")[0], points=pts,
             shot="tools_5_transfer.png")
 

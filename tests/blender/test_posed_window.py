@@ -69,6 +69,9 @@ def test_posed_loop_in_a_real_window(version, chroot_zip, tmp_path):
     assert c["tool"] == "contact_edit.paint_tool"
     assert c["patches"] == c["patches_before"] + 1 and c["new_points"] >= 2
     assert c["axis_unchanged"]
+    dab = rec["dab"]                                                 # a plain click paints a dab
+    assert dab["patches"] == dab["patches_before"] + 1 and dab["points"] >= 10
+    assert dab["max_to_click_mm"] <= 1e3 * dab["radius"] + TOL_MM
 
     # d. drag on the posed hand (Select Box, the drag key from KEYS)
     d = rec["d"]
@@ -83,7 +86,7 @@ def test_posed_loop_in_a_real_window(version, chroot_zip, tmp_path):
     # f. the overlay draws on the posed skin
     f = rec["f"]
     pts = [e for e in f["entries"] if e["kind"] == "points"]
-    assert len(pts) >= f["hand_patches"] == 3
+    assert len(pts) >= f["hand_patches"] == 4
     assert max(e["max_surface_mm"] for e in pts) < ON_SURFACE_MM, f["entries"]
 
     # g. the solve key starts Solve Grasp

@@ -119,7 +119,8 @@ def test_modal_solve_in_a_real_window(version, chroot_zip, tmp_path):
 def test_artist_tools_in_a_real_window(version, chroot_zip, tmp_path):
     """Fig. 5.1 (a)-(d) driven with xdotool under Xvfb: paint a stroke with
     the Paint Contact tool, drag (Shift+Alt+D), rotate with the disk, bend
-    with a bend disk, transfer with two clicks (Shift+Alt+T), undo, redo;
+    with a bend disk, transfer with two clicks (Shift+Alt+T) after a click on
+    empty space (which must not end the tool), undo, redo;
     the stored data is checked after each step.  Screenshots go to
     out/screenshots/<version>/ (docs/images has copies)."""
     root, env = _install(version, chroot_zip, tmp_path)

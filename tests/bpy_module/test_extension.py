@@ -57,7 +57,7 @@ def test_zip_installs_registers_twice_and_bundles_wheels(ext_zip, bare_site, tmp
 
 
 def test_root_imports_without_bpy():
-    """DESIGN.md 2: the root loads as a package by path with no bpy import."""
+    """The root loads as a package by path with no bpy import."""
     code = (
         "import importlib.util, sys, pathlib\n"
         f"root = pathlib.Path({str(ROOT)!r})\n"
