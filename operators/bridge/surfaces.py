@@ -36,8 +36,7 @@ def _rest(obj):
     except ContactEditError as e:
         raise ContactEditError(f"{obj.name}: {e}") from None
     tri_poly = _triangle_polygons(me, len(F))
-    for k in [k for k in _REST if k[0] == me.name]:
-        del _REST[k]
+    mesh_data_updated(me.name)                    # an older topology of the same mesh
     _REST[key] = (mesh, tri_poly)
     return mesh, tri_poly
 

@@ -4,8 +4,9 @@
 to the patch (its radius around the axis, times the Disk Size setting; a
 larger disk turns the same mouse motion into a finer rotation), grab only
 on their ring, are laid out so that no two rings cross, and are hidden
-while the Paint Contact tool is active so a stroke over a patch paints.  Dragging a dial rotates (bends) the patch
-live; an undo step is pushed once the dial rests."""
+while the Paint Contact tool is active so a stroke over a patch paints.
+Dragging a dial runs Rotate (Bend) Patch live, as a script would; one undo
+step is pushed once the dial rests."""
 import bpy
 import numpy as np
 
@@ -80,6 +81,18 @@ def _push_undo_later(label):
         bpy.app.timers.register(push, first_interval=0.4)
 
 
+def _through_operator(context, label, op, **props):
+    """A dial step runs the operator a script would (EXEC, without its own
+    undo step: one undo step is pushed once the dial rests); a failure is
+    shown in the status bar, never a traceback."""
+    ob = context.active_object
+    try:
+        op("EXEC_DEFAULT", False, object=ob.name, index=-1, **props)
+        _push_undo_later(label)
+    except (RuntimeError, AttributeError) as e:
+        context.workspace.status_text_set(f"{label}: {str(e).removeprefix('Error: ').strip()}")
+
+
 class CONTACTEDIT_GGT_patch(bpy.types.GizmoGroup):
     bl_idname = "CONTACTEDIT_GGT_patch"
     bl_label = "ContactEdit Disks"
@@ -117,12 +130,8 @@ class CONTACTEDIT_GGT_patch(bpy.types.GizmoGroup):
         def set_(value):
             delta = value - self._angle
             self._angle = value
-            ob = context.active_object
-            try:
-                patches.edit(ob, -1, lambda p: p.rotate(delta * self._fine(context)))
-                _push_undo_later("Rotate Patch")
-            except Exception as e:       # shown in the status bar, never a traceback
-                context.workspace.status_text_set(f"Rotate: {e}")
+            _through_operator(context, "Rotate Patch", bpy.ops.contact_edit.rotate,
+                              angle=delta * self._fine(context))
         self.rot.target_set_handler("offset", get=get, set=set_)
         self.bends = []
 
@@ -164,11 +173,8 @@ class CONTACTEDIT_GGT_patch(bpy.types.GizmoGroup):
                 def set_(value):
                     delta = value - st[0]
                     st[0] = value
-                    try:
-                        patches.edit(context.active_object, -1, lambda q: q.bend(st[1], delta * self._fine(context)))
-                        _push_undo_later("Bend Patch")
-                    except Exception as e:
-                        context.workspace.status_text_set(f"Bend: {e}")
+                    _through_operator(context, "Bend Patch", bpy.ops.contact_edit.bend, axis_point=st[1],
+                                      angle=delta * self._fine(context))
                 return get, set_
             g, s = make()
             gz.target_set_handler("offset", get=g, set=s)
