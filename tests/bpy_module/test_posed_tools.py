@@ -317,3 +317,16 @@ def test_the_disks_rings_do_not_cross(posed):
             d = np.linalg.norm(C[ki] - C[kj])
             gap = d - ri - rj if d >= ri + rj else abs(ri - rj) - d
             assert gap >= 0.25 * gizmos.BEND_RATIO * r - 1e-12
+
+
+def test_patches_saved_before_surface_points_were_stored_still_draw(posed):
+    """Files written before the per-point triangle + barycentric existed
+    (face = -1) locate their points from the stored rest positions."""
+    hand, _ = posed
+    paint(hand, posed_stroke("index.03"))
+    item = hand.contact_edit.patches[0]
+    f0, b0 = patches.surface_points(hand, item)
+    item.points.foreach_set("face", np.full(len(item.points), -1, np.int32))
+    f1, b1 = patches.surface_points(hand, item)
+    ps = PosedSurface(hand)
+    assert np.linalg.norm(ps.world(f1, b1) - ps.world(f0, b0), axis=1).max() < 1e-6
