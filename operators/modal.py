@@ -141,13 +141,29 @@ class Hit:
         return posed.from_hit(self.polygon, self.local)
 
 
+def view_under_mouse(area, event):
+    """(region, its RegionView3D, mouse position in it) of the 3D View's main
+    region under the mouse, or None when the mouse is elsewhere (e.g. over
+    the sidebar the tool was started from: the invoking region is then not
+    the one to cast rays in)."""
+    if area is None:
+        return None
+    for r in area.regions:
+        if r.type == "WINDOW" and r.x <= event.mouse_x < r.x + r.width and r.y <= event.mouse_y < r.y + r.height:
+            return r, r.data, (event.mouse_x - r.x, event.mouse_y - r.y)
+    return None
+
+
 def ray_cast(context, event, obj=None):
     """The Hit of the mouse ray on ``obj`` (evaluated, so posed and deformed
     meshes are hit where they are drawn), or on any visible mesh when
-    ``obj`` is None; None when the ray hits nothing."""
+    ``obj`` is None; None when the ray hits nothing or the mouse is not over
+    the 3D View's main region."""
     from bpy_extras import view3d_utils
-    region, rv3d = context.region, context.region_data
-    xy = (event.mouse_region_x, event.mouse_region_y)
+    view = view_under_mouse(context.area, event)
+    if view is None or view[1] is None:
+        return None
+    region, rv3d, xy = view
     origin = view3d_utils.region_2d_to_origin_3d(region, rv3d, xy)
     direction = view3d_utils.region_2d_to_vector_3d(region, rv3d, xy)
     dg = context.evaluated_depsgraph_get()

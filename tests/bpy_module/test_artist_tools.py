@@ -342,3 +342,18 @@ def test_group_across_fingers_moves_and_transfers_as_one(scene):
                         toward=tuple(loc + [-0.042, 0.01, 0.05])) == {"FINISHED"}
     assert [len(it.points) for it in mug.contact_edit.patches] == n
     assert len(mug.contact_edit.groups) == 1
+
+
+def test_rays_are_cast_in_the_main_region_under_the_mouse():
+    """A tool started from the sidebar button gets the sidebar as its
+    region; its rays must come from the 3D View's main region under the
+    mouse (and none while the mouse is over the sidebar)."""
+    from types import SimpleNamespace as NS
+    from contact_edit_ext.operators.modal import view_under_mouse
+    main = NS(type="WINDOW", x=0, y=0, width=1000, height=800, data="rv3d")
+    side = NS(type="UI", x=1000, y=0, width=300, height=800, data=None)
+    area = NS(regions=[NS(type="HEADER", x=0, y=800, width=1300, height=30, data=None), main, side])
+    region, rv3d, xy = view_under_mouse(area, NS(mouse_x=420, mouse_y=300))
+    assert region is main and rv3d == "rv3d" and xy == (420, 300)
+    assert view_under_mouse(area, NS(mouse_x=1100, mouse_y=300)) is None
+    assert view_under_mouse(None, NS(mouse_x=1, mouse_y=1)) is None
