@@ -148,6 +148,10 @@ def view_under_mouse(area, event):
     the one to cast rays in)."""
     if area is None:
         return None
+    for r in area.regions:                  # the sidebar, toolbar and headers overlap the main region
+        if r.type != "WINDOW" and r.width > 1 and r.height > 1 and \
+                r.x <= event.mouse_x < r.x + r.width and r.y <= event.mouse_y < r.y + r.height:
+            return None
     for r in area.regions:
         if r.type == "WINDOW" and r.x <= event.mouse_x < r.x + r.width and r.y <= event.mouse_y < r.y + r.height:
             return r, r.data, (event.mouse_x - r.x, event.mouse_y - r.y)

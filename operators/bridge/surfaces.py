@@ -12,9 +12,18 @@ the mesh data, undo/redo and file loads (operators/__init__.py).
 import numpy as np
 
 from ...contact_edit.errors import ContactEditError
+from ...contact_edit.points import SurfacePoints
 from .mesh import mesh_arrays, transform
 
 _REST = {}          # (mesh name, n vertices, n polygons) -> (SurfaceMesh, triangle -> polygon)
+# modifiers that move vertices (the posed surface follows them) ...
+DEFORMING = {"ARMATURE", "CAST", "CLOTH", "CORRECTIVE_SMOOTH", "CURVE", "DISPLACE", "HOOK", "LAPLACIANDEFORM",
+             "LAPLACIANSMOOTH", "LATTICE", "MESH_CACHE", "MESH_DEFORM", "MESH_SEQUENCE_CACHE", "SHRINKWRAP",
+             "SIMPLE_DEFORM", "SMOOTH", "SOFT_BODY", "SURFACE_DEFORM", "WARP", "WAVE"}
+# ... and those that keep the vertex set as it is
+KEEP_VERTICES = DEFORMING | {"DATA_TRANSFER", "NORMAL_EDIT", "TRIANGULATE", "UV_PROJECT", "UV_WARP",
+                             "VERTEX_WEIGHT_EDIT", "VERTEX_WEIGHT_MIX", "VERTEX_WEIGHT_PROXIMITY",
+                             "WEIGHTED_NORMAL"}
 
 
 def clear_cache(*_args):
@@ -92,11 +101,24 @@ def _barycentric(V, F, faces, P):
     return b / b.sum(1, keepdims=True)
 
 
+def blocking_modifiers(obj):
+    """(deforming, vertex-changing) viewport modifier names of ``obj``: when
+    both are present the posed surface cannot be followed (a Subdivision
+    Surface on a skinned hand)."""
+    mods = [m for m in obj.modifiers if m.show_viewport]
+    changes = [m.name for m in mods if m.type not in KEEP_VERTICES]
+    deform = [m.name for m in mods if m.type in DEFORMING] if changes else []
+    return deform, changes
+
+
 class PosedSurface:
     """The evaluated (posed, deformed) surface of a mesh object with the rest
     mesh's triangles: object-space positions ``V`` (n,3) and faces ``F``;
-    ``exact`` is False when modifiers change the vertex count, in which case
-    the rest positions stand in (and picking maps by closest point)."""
+    ``exact`` is False when modifiers change the polygons (picking then maps
+    by the closest posed point).  When they change the vertices, the rest
+    positions stand in for an undeformed object (a Subdivision Surface on a
+    mug); on a deformed one (a skinned hand) that is a ContactEditError
+    naming the modifier, rather than tools that silently work at rest."""
 
     def __init__(self, obj, depsgraph=None):
         import bpy
@@ -107,29 +129,39 @@ class PosedSurface:
         ev = obj.evaluated_get(dg)
         me = ev.data
         n = len(me.vertices)
-        self.exact = n == self.rest.n_vertices
-        if self.exact:
+        same_vertices = n == self.rest.n_vertices
+        # polygon indices of ray hits map through the rest triangulation only
+        # when no modifier (Triangulate...) changed the polygons
+        self.exact = same_vertices and len(me.polygons) == len(obj.data.polygons)
+        if same_vertices:
             co = np.empty(3 * n, np.float32)
             me.vertices.foreach_get("co", co)
             self.V = co.reshape(-1, 3).astype(float)
         else:
-            self.V = self.rest.V
+            deform, changes = blocking_modifiers(obj)
+            if deform:
+                raise ContactEditError(
+                    f"{obj.name}: {', '.join(changes) or 'a modifier'} changes the mesh's vertices, so the "
+                    f"tools cannot follow its {', '.join(deform)} deformation; disable it in the viewport "
+                    "while editing contacts")
+            self.V = self.rest.V                  # e.g. a Subdivision Surface on a static object
         self.matrix = np.array(obj.matrix_world)
         self.scale = float(np.cbrt(abs(np.linalg.det(self.matrix[:3, :3])))) or 1.0
 
     # -- positions ---------------------------------------------------
     def positions(self, faces, bary):
         """Object-space posed positions of rest surface points."""
-        faces = np.asarray(faces, np.int64)
-        return np.einsum("ki,kij->kj", np.asarray(bary, float).reshape(-1, 3), self.V[self.F[faces]])
+        return SurfacePoints(faces, bary).positions(self.V, self.F)
 
     def world(self, faces, bary):
         return transform(self.matrix, self.positions(faces, bary))
 
+    def world_vertices(self):
+        return transform(self.matrix, self.V)
+
     def face_normals(self, faces):
-        T = self.V[self.F[np.asarray(faces, np.int64)]]
-        n = np.cross(T[:, 1] - T[:, 0], T[:, 2] - T[:, 0])
-        return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+        faces = np.asarray(faces, np.int64)
+        return SurfacePoints(faces, np.full((len(faces), 3), 1 / 3)).normals(self.V, self.F)
 
     def to_local(self, world_points):
         return transform(np.linalg.inv(self.matrix), np.asarray(world_points, float).reshape(-1, 3))
@@ -139,10 +171,7 @@ class PosedSurface:
         """SurfacePoints (faces, bary) on the rest mesh under world points on
         the posed surface (closest posed point; exact for points on it)."""
         import igl
-        from ...contact_edit.points import SurfacePoints
         P = self.to_local(world_points)
-        if not self.exact:
-            return SurfacePoints(*self.rest.closest_points(P))
         _d, I, C = igl.point_mesh_squared_distance(P, self.V, self.F)
         faces = np.asarray(I, np.int64).ravel()
         return SurfacePoints(faces, _barycentric(self.V, self.F, faces, np.asarray(C, float).reshape(-1, 3)))
@@ -150,8 +179,8 @@ class PosedSurface:
     def from_hit(self, polygon, local_point):
         """(face, bary) of a ray hit on the evaluated mesh: its polygon index
         and object-space location, mapped through that polygon's triangles."""
-        if not self.exact:
-            f, b = self.rest.closest_points(np.asarray(local_point, float)[None])
+        if not self.exact:                           # map by the closest posed point instead
+            f, b = self.closest(transform(self.matrix, np.asarray(local_point, float)[None]))
             return int(f[0]), b[0]
         polygon = int(polygon)
         if len(self.F) == len(self.tri_poly) and self.tri_poly[-1] == len(self.F) - 1:

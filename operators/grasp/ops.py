@@ -139,12 +139,12 @@ class CONTACTEDIT_OT_contacts_from_pose(bpy.types.Operator):
         rig = gs.rig_of(arm, hand_obj)
         pairs = contacts_from_pose(rig, bridge.get_pose(arm, rig), bridge.surface_mesh(hand_obj),
                                    bridge.surface_mesh(tgt), src.distance, src.cutoff, self.min_points)
-        patches.store_pairs(hand_obj, tgt, pairs, replace=True)
         n = sum(len(p.pairing[0]) for p in pairs)
-        gs.write_report(self.report_path, {
+        gs.write_report(self.report_path, {                 # before anything is stored
             "armature": arm.name, "hand": hand_obj.name, "object": tgt.name, "distance": src.distance,
             "cutoff": src.cutoff, "patches": [{"name": p.name, "pairs": int(len(p.pairing[0]))} for p in pairs],
             "pairs": int(n)})
+        patches.store_pairs(hand_obj, tgt, pairs, replace=True)
         self.report({"INFO"}, f"{len(pairs)} paired patches ({n} points): " + ", ".join(p.name for p in pairs))
         return {"FINISHED"}
 

@@ -111,15 +111,16 @@ def prepare(context, op):
 
 
 def finish(context, prep, result, report_path=""):
-    """Write the solved pose (and keys), store and return the report."""
+    """Write the report (first: a path that cannot be written leaves the
+    scene as it was), then the solved pose and keys; returns the report."""
+    rep = report(prep, result)
+    write_report(report_path, rep)
     bridge.set_pose(prep.arm, prep.rig, result.theta)
     prep.arm[LAST] = [float(v) for v in result.theta]
+    prep.arm[REPORT] = json.dumps(rep)
     if prep.options["insert_keyframe"]:
         bridge.key_pose(prep.arm, prep.rig, context.scene.frame_current)
     context.view_layer.update()
-    rep = report(prep, result)
-    prep.arm[REPORT] = json.dumps(rep)
-    write_report(report_path, rep)
     return rep
 
 

@@ -110,7 +110,11 @@ class CONTACTEDIT_OT_drag(OnePatch, bpy.types.Operator):
         if event.type == "MOUSEMOVE":
             hit = ray_cast(context, event, obj)
             if hit is not None:
-                f, b = self._state.move(*hit.surface_point(self._posed))
+                try:
+                    f, b = self._state.move(*hit.surface_point(self._posed))
+                except ContactEditError as e:     # the patch stays where it was; say why, keep dragging
+                    context.workspace.status_text_set(f"Drag: {e}")
+                    return {"RUNNING_MODAL"}
                 overlay.set_preview(obj, f, b)
                 self.location = hit.world
                 context.area.tag_redraw()

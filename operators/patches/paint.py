@@ -90,12 +90,11 @@ def paint_stroke(obj, stroke_world, radius, spacing, mode="NEW", name="Patch"):
     from ..bridge.surfaces import PosedSurface
     posed = PosedSurface(obj)
     mesh = posed.rest
-    S = posed.to_local(stroke_world)
-    r, s = radius / posed.scale, spacing / posed.scale
+    S = np.asarray(stroke_world, float).reshape(-1, 3)     # sampled in world space: any object scale
     if mode == "ERASE":
         item = patches.item_at(obj, -1)
         f, b = patches.surface_points(obj, item)
-        keep = ~near_stroke(posed.positions(f, b), S, r) if len(S) else np.ones(len(f), bool)
+        keep = ~near_stroke(posed.world(f, b), S, radius) if len(S) else np.ones(len(f), bool)
         if keep.all():
             return item, f"{item.name}: the stroke touched none of its points"
         if keep.sum() < 2:
@@ -104,7 +103,7 @@ def paint_stroke(obj, stroke_world, radius, spacing, mode="NEW", name="Patch"):
         new = AEPatch.from_points(mesh, f[keep], b[keep], name=item.name)
         patches.replace_points(obj, item, new, keep)
         return item, f"{item.name}: {int((~keep).sum())} points erased"
-    f, b = sample_band(posed.V, posed.F, S, r, s)
+    f, b = sample_band(posed.world_vertices(), posed.F, S, radius, spacing)
     if mode == "ADD" and len(obj.contact_edit.patches):
         item = patches.item_at(obj, -1)
         patches.read(obj, item, mesh)                      # checks the fingerprint first

@@ -8,7 +8,7 @@ from ...contact_edit.errors import ContactEditError
 from ..modal import ClickTool
 from ..reporting import reports_errors
 from ..store import patches, presets
-from .common import OnePatch, get_object, surface_point
+from .common import OnePatch, get_object, surface_point, world_ratio
 
 
 class CONTACTEDIT_OT_transfer(ClickTool, bpy.types.Operator):
@@ -43,8 +43,10 @@ class CONTACTEDIT_OT_transfer(ClickTool, bpy.types.Operator):
                     items.append(it)
         mesh, tmesh = patches.surface(src), patches.surface(tgt)
         core = [patches.read(src, it, mesh) for it in items]
+        k = world_ratio(src, tgt)                 # the same size in the world on a scaled object
         moved = transfer_all(core, tmesh, surface_point(tgt, self.start), surface_point(tgt, self.toward),
-                             mirror=self.mirror, radial_scale=self.radial_scale, axis_scale=self.axis_scale)
+                             mirror=self.mirror, radial_scale=self.radial_scale * k,
+                             axis_scale=self.axis_scale * k)
         patches.store_transfer(src, items, tgt, moved)
         lost = sum(int(m.hit_boundary.sum()) for m in moved)
         self.report({"INFO"} if not lost else {"WARNING"},
@@ -119,7 +121,8 @@ class CONTACTEDIT_OT_apply_preset(ClickTool, bpy.types.Operator):
             if src_obj is None:
                 raise ContactEditError(f"The preset's source mesh {data.get('object')!r} is not in this file")
             core = presets.build(data, mesh, patches.surface(src_obj), surface_point(obj, self.start),
-                                 surface_point(obj, self.toward), mirror=self.mirror)
+                                 surface_point(obj, self.toward), mirror=self.mirror,
+                                 scale=world_ratio(src_obj, obj))
         presets.apply(obj, data, core)
         self.report({"INFO"}, f"Applied {len(core)} patch(es) from '{self.name}'")
         return {"FINISHED"}

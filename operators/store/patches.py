@@ -127,11 +127,12 @@ def surface_points(obj, item):
 
 
 # ---------------------------------------------------------------- writing
-def write(obj, item, patch, pairs=None):
+def write(obj, item, patch, pairs=None, points=None):
     """Store ``patch`` (an AEPatch on ``obj``'s rest mesh) into ``item`` with
-    its reconstructed surface points; ``pairs``: paired point index per
-    point (-1 none; default none)."""
-    f, b = patch.reconstruct()
+    its reconstructed surface ``points`` (computed here unless given: callers
+    writing several patches reconstruct them all first, so a failure writes
+    nothing); ``pairs``: paired point index per point (-1 none; default none)."""
+    f, b = patch.reconstruct() if points is None else points
     P = patch.mesh.positions(f, b)
     n = patch.count
     pr = np.full(n, -1, np.int32) if pairs is None else np.asarray(pairs, np.int32)
@@ -167,10 +168,10 @@ def new_item(obj, name):
     return item
 
 
-def add_patch(obj, patch, name=None, color=None, pairs=None):
+def add_patch(obj, patch, name=None, color=None, pairs=None, points=None):
     """A new stored patch holding ``patch``; returns the item."""
     item = new_item(obj, name or patch.name)
-    write(obj, item, patch, pairs)
+    write(obj, item, patch, pairs, points)
     if color is not None:
         item.color = tuple(color)
     return item
@@ -199,8 +200,9 @@ def edit(obj, index, fn):
 def store_edited(obj, members, core):
     """Write an edited AEPatch / PatchGroup back to its member items."""
     out = [core] if len(members) == 1 else core.ungroup()
-    for it, p in zip(members, out):
-        write(obj, it, p, pairs=pair_indices(it))
+    points = [p.reconstruct() for p in out]
+    for it, p, pts in zip(members, out, points):
+        write(obj, it, p, pairs=pair_indices(it), points=pts)
 
 
 def replace_points(obj, item, patch, keep):
@@ -287,7 +289,8 @@ def store_transfer(src, items, tgt, moved):
     its ``pairing``) on ``tgt``, paired with their source items; a group
     transfers as a group.  Returns the new items."""
     new = []
-    for it, m in zip(items, moved):
+    points = [m.reconstruct() for m in moved]
+    for it, m, pts in zip(items, moved, points):
         if it.paired_object is not None:
             unpair(src, it)
         ok = np.asarray(m.pairing[0], np.int64)
@@ -295,7 +298,7 @@ def store_transfer(src, items, tgt, moved):
         mine[ok] = ok
         theirs = np.full(len(it.points), -1, np.int64)
         theirs[ok] = ok
-        t = add_patch(tgt, m, it.name, pairs=mine)
+        t = add_patch(tgt, m, it.name, pairs=mine, points=pts)
         _link(src, it, theirs, tgt, t, mine)
         new.append(t)
     if len(new) > 1:
@@ -343,7 +346,7 @@ def store_pairs(hand_obj, obj, pairs, replace=False):
         hpairs = np.full(hp.count, -1, np.int64)
         opairs = np.full(op.count, -1, np.int64)
         hpairs[h_idx], opairs[o_idx] = o_idx, h_idx
-        staged.append((p.name, hp, op, hpairs, opairs))
+        staged.append((p.name, hp, op, hpairs, opairs, hp.reconstruct(), op.reconstruct()))
     if replace:
         for i in reversed(range(len(hand_obj.contact_edit.patches))):
             it = hand_obj.contact_edit.patches[i]
@@ -352,8 +355,8 @@ def store_pairs(hand_obj, obj, pairs, replace=False):
                 if j >= 0:
                     remove(obj, j)              # unpairs the hand's patch too
                 remove(hand_obj, i)
-    for name, hp, op, hpairs, opairs in staged:
-        hi, oi = add_patch(hand_obj, hp, name), add_patch(obj, op, name)
+    for name, hp, op, hpairs, opairs, hpts, opts in staged:
+        hi, oi = add_patch(hand_obj, hp, name, points=hpts), add_patch(obj, op, name, points=opts)
         _link(hand_obj, hi, hpairs, obj, oi, opairs)
 
 
@@ -365,7 +368,8 @@ def reproject(obj, items):
     staged = []
     for item in items:
         f, b = mesh.closest_points(positions(item))
-        staged.append((item, AEPatch.from_points(mesh, f, b, name=item.name)))
-    for item, p in staged:
-        write(obj, item, p, pairs=pair_indices(item))
+        p = AEPatch.from_points(mesh, f, b, name=item.name)
+        staged.append((item, p, p.reconstruct()))
+    for item, p, pts in staged:
+        write(obj, item, p, pairs=pair_indices(item), points=pts)
     return len(staged)

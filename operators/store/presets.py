@@ -52,9 +52,10 @@ def load(name):
     return data
 
 
-def build(data, mesh, source_mesh=None, start=None, toward=None, mirror=False):
+def build(data, mesh, source_mesh=None, start=None, toward=None, mirror=False, scale=1.0):
     """The preset's AEPatches on ``mesh``: as saved (same mesh), or placed by
-    transfer from ``source_mesh`` at ``start``/``toward`` surface points."""
+    transfer from ``source_mesh`` at ``start``/``toward`` surface points,
+    lengths times ``scale`` (the objects' world-scale ratio)."""
     from ...contact_edit.ae import AEPatch
     from ...contact_edit.group import transfer_all
     dicts = data["patches"]
@@ -69,14 +70,15 @@ def build(data, mesh, source_mesh=None, start=None, toward=None, mirror=False):
         raise
     except (KeyError, TypeError, ValueError) as e:
         raise ContactEditError(f"Preset '{data.get('name')}' is damaged ({type(e).__name__}: {e})") from None
-    return transfer_all(core, mesh, start, toward, mirror=mirror)
+    return transfer_all(core, mesh, start, toward, mirror=mirror, radial_scale=scale, axis_scale=scale)
 
 
 def apply(obj, data, core):
     """Store the built patches on ``obj`` (after everything was built)."""
+    points = [p.reconstruct() for p in core]
     items = []
-    for d, p in zip(data["patches"], core):
+    for d, p, pts in zip(data["patches"], core, points):
         color = d.get("color")
-        items.append(patches.add_patch(obj, p, d.get("name", "Patch"),
+        items.append(patches.add_patch(obj, p, d.get("name", "Patch"), points=pts,
                                        color=color if isinstance(color, list) and len(color) == 3 else None))
     return items

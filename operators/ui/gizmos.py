@@ -69,6 +69,8 @@ def disk_radius(patch, disk_size, scale=1.0):
 
 
 def _push_undo_later(label):
+    """One undo step once the dial has rested for 0.4 s (each step restarts
+    the wait)."""
     def push():
         _pending["undo"] = None
         try:
@@ -76,9 +78,11 @@ def _push_undo_later(label):
         except RuntimeError:
             pass
         return None
-    if _pending["undo"] is None:
-        _pending["undo"] = label
-        bpy.app.timers.register(push, first_interval=0.4)
+    old = _pending.get("timer")
+    if old is not None and bpy.app.timers.is_registered(old):
+        bpy.app.timers.unregister(old)
+    _pending["undo"], _pending["timer"] = label, push
+    bpy.app.timers.register(push, first_interval=0.4)
 
 
 def _through_operator(context, label, op, **props):

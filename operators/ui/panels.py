@@ -112,6 +112,11 @@ class CONTACTEDIT_PT_main(bpy.types.Panel):
         except Exception as e:                 # never raise in draw()
             box.label(text=str(e), icon="ERROR")
             return
+        from ..bridge.surfaces import blocking_modifiers
+        deform, changes = blocking_modifiers(obj)
+        if deform:                             # the tools refuse to work at rest on a posed mesh
+            box.label(text="Pose hidden by", icon="ERROR")
+            box.label(text=", ".join(changes))
         if stale:
             box.label(text="Mesh changed", icon="ERROR")
             box.operator("contact_edit.reproject", icon="SNAP_ON").index = obj.contact_edit.active_index

@@ -357,3 +357,7 @@ def test_rays_are_cast_in_the_main_region_under_the_mouse():
     assert region is main and rv3d == "rv3d" and xy == (420, 300)
     assert view_under_mouse(area, NS(mouse_x=1100, mouse_y=300)) is None
     assert view_under_mouse(None, NS(mouse_x=1, mouse_y=1)) is None
+    overlap = NS(type="UI", x=800, y=0, width=200, height=800, data=None)   # Region Overlap: over the view
+    area.regions.append(overlap)
+    assert view_under_mouse(area, NS(mouse_x=900, mouse_y=300)) is None    # a click on the sidebar
+    assert view_under_mouse(area, NS(mouse_x=420, mouse_y=300))[0] is main

@@ -275,9 +275,21 @@ def test_pipeline_operators_write_their_reports(posed, tmp_path):
     crep = json.loads(cpath.read_text())
     assert crep["pairs"] > 100 and len(crep["patches"]) >= 3
     assert sum(p["pairs"] for p in crep["patches"]) == crep["pairs"]
+    arm = bpy.data.objects["CE_HandRig"]
+    pose = [tuple(pb.rotation_euler) for pb in arm.pose.bones]
+    last, n_hand = list(arm["contact_edit_last_solution"]), len(hand.contact_edit.patches)
+    arm.pose.bones["index.02"].rotation_euler[0] += 0.2           # so that a solve would change the pose
+    pose = [tuple(pb.rotation_euler) for pb in arm.pose.bones]
     with pytest.raises(RuntimeError, match="Cannot write the report"):
-        bpy.ops.contact_edit.solve_grasp(armature="CE_HandRig", hand="CE_Hand",
+        bpy.ops.contact_edit.solve_grasp(armature="CE_HandRig", hand="CE_Hand", insert_keyframe=True,
                                          report_path="/proc/contact_edit/x.json")
+    with pytest.raises(RuntimeError, match="Cannot write the report"):
+        bpy.ops.contact_edit.contacts_from_pose(armature="CE_HandRig", hand="CE_Hand", target="CE_Mug",
+                                                report_path="/proc/contact_edit/x.json")
+    # a report that cannot be written changes nothing
+    assert [tuple(pb.rotation_euler) for pb in arm.pose.bones] == pose
+    assert list(arm["contact_edit_last_solution"]) == last and arm.animation_data is None
+    assert len(hand.contact_edit.patches) == n_hand
 
 
 def test_the_rest_surface_survives_posing_but_not_mesh_edits(posed):
@@ -330,3 +342,70 @@ def test_patches_saved_before_surface_points_were_stored_still_draw(posed):
     f1, b1 = patches.surface_points(hand, item)
     ps = PosedSurface(hand)
     assert np.linalg.norm(ps.world(f1, b1) - ps.world(f0, b0), axis=1).max() < 1e-6
+
+
+def test_modifiers_the_posed_surface_cannot_follow_are_named(posed):
+    """A Subdivision Surface on the skinned hand changes its vertices: the
+    tools say so instead of silently working on the rest pose; on a static
+    object (the mug) the rest surface stands in and painting works."""
+    hand, mug = posed
+    S = posed_stroke("index.03")
+    hand.modifiers.new("Subdivision", "SUBSURF")
+    with pytest.raises(RuntimeError, match="Subdivision.*Armature"):
+        paint(hand, S)
+    assert len(hand.contact_edit.patches) == 0
+    mug.modifiers.new("Subdivision", "SUBSURF")
+    ms = patches.surface(mug)
+    P = bridge.transform(mug.matrix_world, ms.positions(*ms.closest_points(
+        np.linalg.inv(np.array(mug.matrix_world))[:3, :3] @ np.array([-0.042, 0, 0.05]))))
+    assert paint(mug, P) == {"FINISHED"}
+    assert len(mug.contact_edit.patches[0].points) > 20
+
+
+def _quad_ball(scale=(1, 1, 1)):
+    bpy.ops.mesh.primitive_uv_sphere_add(radius=0.05, segments=48, ring_count=24, location=(1, 0, 0))
+    ball = bpy.context.active_object
+    ball.scale = scale
+    bpy.context.view_layer.update()
+    return ball
+
+
+def test_a_triangulate_modifier_keeps_picking_exact(posed):
+    """Quads triangulated by a modifier: evaluated polygon indices no longer
+    match the rest triangulation, so a hit maps by the closest posed point."""
+    ball = _quad_ball()
+    ball.modifiers.new("Triangulate", "TRIANGULATE")
+    bpy.context.view_layer.update()
+    ps = PosedSurface(ball)
+    assert not ps.exact
+    ev = ball.evaluated_get(bpy.context.evaluated_depsgraph_get())
+    rng = np.random.default_rng(0)
+    for d in rng.normal(size=(20, 3)):
+        d /= np.linalg.norm(d)
+        hit, loc, _n, poly = ev.ray_cast(tuple(0.2 * d), tuple(-d))
+        assert hit
+        f, b = ps.from_hit(poly, np.array(loc))
+        assert np.linalg.norm(ps.positions([f], b[None])[0] - np.array(loc)) < 1e-6
+
+
+def test_painting_and_transfer_keep_world_sizes_on_scaled_objects(posed):
+    """The brush radius is a world length on a non-uniformly scaled object;
+    a patch transferred onto an object scaled x2 keeps its world size."""
+    hand, mug = posed
+    ball = _quad_ball(scale=(1, 1, 4))
+    top = np.array(ball.matrix_world) @ np.array([0.05, 0, 0, 1.0])
+    assert paint(ball, [top[:3]], radius=0.004, spacing=0.0005) == {"FINISHED"}
+    P = posed_points(ball, ball.contact_edit.patches[0])
+    assert np.linalg.norm(P - top[:3], axis=1).max() <= 0.004 + 1e-5
+    paint(hand, posed_stroke("index.03"))
+    big = _quad_ball(scale=(2, 2, 2))
+    c = np.array(big.matrix_world) @ np.array([0, -0.05, 0, 1.0])
+    t = np.array(big.matrix_world) @ np.array([0.01, -0.0495, 0, 1.0])
+    assert bpy.ops.contact_edit.transfer(object=hand.name, patches="0", target=big.name, start=tuple(c[:3]),
+                                         toward=tuple(t[:3])) == {"FINISHED"}
+
+    def spread(ob, item):
+        Q = posed_points(ob, item)
+        return np.linalg.norm(Q - Q.mean(axis=0), axis=1).max()
+    a, b = spread(hand, hand.contact_edit.patches[0]), spread(big, big.contact_edit.patches[0])
+    assert abs(b / a - 1) < 0.15
