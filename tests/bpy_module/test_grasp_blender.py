@@ -14,7 +14,6 @@ bpy = pytest.importorskip("bpy")
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
-from contact_edit_ext import register, unregister          # noqa: E402
 from contact_edit_ext.contact_edit import ContactEditError   # noqa: E402
 from contact_edit_ext.contact_edit.pairing import gather   # noqa: E402
 from contact_edit_ext.operators import bridge                  # noqa: E402
@@ -24,11 +23,7 @@ from contact_edit_ext.solvers import grasp                  # noqa: E402
 SCENE = ROOT / "assets" / "default_scene.blend"
 
 
-@pytest.fixture(scope="module", autouse=True)
-def extension():
-    register()
-    yield
-    unregister()
+pytestmark = pytest.mark.usefixtures("registered")
 
 
 def open_default():

@@ -17,7 +17,6 @@ bpy = pytest.importorskip("bpy")
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
-from contact_edit_ext import register, unregister                      # noqa: E402
 from contact_edit_ext.operators import bridge                          # noqa: E402
 from contact_edit_ext.operators.bridge.surfaces import PosedSurface    # noqa: E402
 from contact_edit_ext.operators.modal import DragState                 # noqa: E402
@@ -27,11 +26,7 @@ SCENE = ROOT / "assets" / "default_scene.blend"
 RADIUS, SPACING = 0.003, 0.0006
 
 
-@pytest.fixture(scope="module", autouse=True)
-def extension():
-    register()
-    yield
-    unregister()
+pytestmark = pytest.mark.usefixtures("registered")
 
 
 def _segment_distance(P, S):

@@ -30,16 +30,11 @@ sys.path.insert(0, str(ROOT / "scripts"))
 from extpath import load_extension  # noqa: E402
 
 load_extension()
-from contact_edit_ext import register, unregister                   # noqa: E402
 
 SCENE = ROOT / "assets" / "default_scene.blend"
 
 
-@pytest.fixture(scope="module", autouse=True)
-def extension():
-    register()
-    yield
-    unregister()
+pytestmark = pytest.mark.usefixtures("registered")
 
 
 # --------------------------------------------------------------------------
