@@ -14,7 +14,7 @@ from . import tangent
 from .ae import AEPatch
 from .axis import Axis, AxisState
 from .errors import ContactEditError
-from .paths import shortest_path, _waypoints
+from .paths import by_legs, shortest_path
 
 
 def _link(mesh, a, b):
@@ -25,13 +25,8 @@ def _link(mesh, a, b):
         return [shortest_path(mesh, a, b)]
     except ContactEditError as e:
         first = e
-    for legs in (10, 7, 13, 17):         # a leg ending in a saddle's shadow: other waypoints
-        pts = _waypoints(mesh, a, b, legs=legs)
-        try:
-            return [shortest_path(mesh, x, y, tol=0.25) for x, y in zip(pts[:-1], pts[1:])]
-        except ContactEditError:
-            continue
-    raise first
+    return by_legs(mesh, a, b, lambda pts: [shortest_path(mesh, x, y, tol=0.25)
+                                            for x, y in zip(pts[:-1], pts[1:])], first)
 
 
 class PatchGroup:

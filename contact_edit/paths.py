@@ -123,12 +123,31 @@ def transport(mesh, src, direction, dst):
     is split at waypoints of the edge-flip geodesic and transported leg by leg."""
     try:
         return _transport_leg(mesh, src, direction, dst)
-    except ContactEditError:
-        pts = _waypoints(mesh, src, dst)
-    f, b, d = src[0], np.asarray(src[1], float), np.asarray(direction, float)
-    for w in pts[1:]:
-        f, b, d = _transport_leg(mesh, (f, b), d, w, tol=0.5)   # a leg may end a hair off
-    return f, b, d
+    except ContactEditError as e:
+        first = e
+
+    def chain(pts):
+        f, b, d = src[0], np.asarray(src[1], float), np.asarray(direction, float)
+        for w in pts[1:]:
+            f, b, d = _transport_leg(mesh, (f, b), d, w, tol=0.5)   # a leg may end a hair off
+        return f, b, d
+    return by_legs(mesh, src, dst, chain, first)
+
+
+LEG_COUNTS = (10, 7, 13, 17)
+
+
+def by_legs(mesh, a, b, run, error):
+    """``run(waypoints)`` for the first split of the edge-flip geodesic a -> b
+    into LEG_COUNTS legs that it succeeds on (a leg can end in a saddle's
+    shadow, where no straightest geodesic arrives: other waypoints avoid it);
+    ``error`` is raised when none does."""
+    for legs in LEG_COUNTS:
+        try:
+            return run(_waypoints(mesh, a, b, legs=legs))
+        except ContactEditError:
+            continue
+    raise error
 
 
 def _waypoints(mesh, a, b, legs=10):
