@@ -148,14 +148,33 @@ def view_under_mouse(area, event):
     the one to cast rays in)."""
     if area is None:
         return None
-    for r in area.regions:                  # the sidebar, toolbar and headers overlap the main region
-        if r.type != "WINDOW" and r.width > 1 and r.height > 1 and \
-                r.x <= event.mouse_x < r.x + r.width and r.y <= event.mouse_y < r.y + r.height:
-            return None
-    for r in area.regions:
-        if r.type == "WINDOW" and r.x <= event.mouse_x < r.x + r.width and r.y <= event.mouse_y < r.y + r.height:
-            return r, r.data, (event.mouse_x - r.x, event.mouse_y - r.y)
+    under = [r for r in area.regions if r.width > 1 and r.height > 1 and
+             r.x <= event.mouse_x < r.x + r.width and r.y <= event.mouse_y < r.y + r.height]
+    if any(r.type != "WINDOW" for r in under):      # the sidebar, toolbar and headers overlap it
+        return None
+    for r in under:
+        return r, r.data, (event.mouse_x - r.x, event.mouse_y - r.y)
     return None
+
+
+def mouse_ray(region, rv3d, xy):
+    """World (origin, direction) of the view ray through region pixel ``xy``."""
+    from bpy_extras import view3d_utils
+    return (view3d_utils.region_2d_to_origin_3d(region, rv3d, xy),
+            view3d_utils.region_2d_to_vector_3d(region, rv3d, xy))
+
+
+def cast_on_object(obj, depsgraph, origin, direction):
+    """A world ray on the evaluated ``obj``: (world point, world normal,
+    evaluated polygon, object-space point) of the hit, or None."""
+    M = obj.matrix_world
+    Mi = M.inverted()
+    hit, loc, nrm, index = obj.evaluated_get(depsgraph).ray_cast(Mi @ origin,
+                                                                 (Mi.to_3x3() @ direction).normalized())
+    if not hit:
+        return None
+    return (np.array(M @ loc), np.array((Mi.to_3x3().transposed() @ nrm).normalized()), int(index),
+            np.array(loc))
 
 
 def ray_cast(context, event, obj=None):
@@ -163,26 +182,21 @@ def ray_cast(context, event, obj=None):
     meshes are hit where they are drawn), or on any visible mesh when
     ``obj`` is None; None when the ray hits nothing or the mouse is not over
     the 3D View's main region."""
-    from bpy_extras import view3d_utils
     view = view_under_mouse(context.area, event)
     if view is None or view[1] is None:
         return None
-    region, rv3d, xy = view
-    origin = view3d_utils.region_2d_to_origin_3d(region, rv3d, xy)
-    direction = view3d_utils.region_2d_to_vector_3d(region, rv3d, xy)
+    origin, direction = mouse_ray(*view)
     dg = context.evaluated_depsgraph_get()
     if obj is None:
         hit, loc, _n, index, ob, M = context.scene.ray_cast(dg, origin, direction)
         if not hit or ob is None or ob.type != "MESH":
             return None
         return Hit(np.array(loc), ob.original, int(index), np.array(M.inverted() @ loc))
-    M = obj.matrix_world
-    Mi = M.inverted()
-    ev = obj.evaluated_get(dg)
-    hit, loc, _n, index = ev.ray_cast(Mi @ origin, (Mi.to_3x3() @ direction).normalized())
-    if not hit:
+    hit = cast_on_object(obj, dg, origin, direction)
+    if hit is None:
         return None
-    return Hit(np.array(M @ loc), obj, int(index), np.array(loc))
+    world, _normal, index, local = hit
+    return Hit(world, obj, index, local)
 
 
 def interactive(context):

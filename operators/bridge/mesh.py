@@ -7,6 +7,12 @@ import numpy as np
 
 from ...contact_edit.errors import ContactEditError
 
+def mean_scale(M):
+    """The mean scale of a 4x4 (or 3x3) matrix: object-space lengths x this
+    = world lengths (exact for uniform scale)."""
+    return float(np.cbrt(abs(np.linalg.det(np.asarray(M, float)[:3, :3])))) or 1.0
+
+
 def transform(M, P):
     """Points (3,) or (n, 3) mapped by the 4x4 affine matrix M."""
     M = np.asarray(M, float)

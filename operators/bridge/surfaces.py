@@ -13,7 +13,7 @@ import numpy as np
 
 from ...contact_edit.errors import ContactEditError
 from ...contact_edit.points import SurfacePoints
-from .mesh import mesh_arrays, transform
+from .mesh import mean_scale, mesh_arrays, transform
 
 _REST = {}          # (mesh name, n vertices, n polygons) -> (SurfaceMesh, triangle -> polygon)
 # modifiers that move vertices (the posed surface follows them) ...
@@ -146,7 +146,7 @@ class PosedSurface:
                     "while editing contacts")
             self.V = self.rest.V                  # e.g. a Subdivision Surface on a static object
         self.matrix = np.array(obj.matrix_world)
-        self.scale = float(np.cbrt(abs(np.linalg.det(self.matrix[:3, :3])))) or 1.0
+        self.scale = mean_scale(self.matrix)
 
     # -- positions ---------------------------------------------------
     def positions(self, faces, bary):
@@ -182,11 +182,7 @@ class PosedSurface:
         if not self.exact:                           # map by the closest posed point instead
             f, b = self.closest(transform(self.matrix, np.asarray(local_point, float)[None]))
             return int(f[0]), b[0]
-        polygon = int(polygon)
-        if len(self.F) == len(self.tri_poly) and self.tri_poly[-1] == len(self.F) - 1:
-            cand = np.array([polygon])                   # a triangle mesh: polygon = triangle
-        else:
-            cand = np.flatnonzero(self.tri_poly == polygon)
+        cand = np.flatnonzero(self.tri_poly == int(polygon))     # the polygon's triangles
         if not len(cand):
             raise ContactEditError(f"{self.obj.name}: the picked face is not on the mesh")
         P = np.repeat(np.asarray(local_point, float)[None], len(cand), axis=0)

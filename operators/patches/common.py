@@ -25,17 +25,12 @@ def surface_point(obj, co_world, posed=None):
     return int(f[0]), b[0]
 
 
-def object_scale(obj):
-    """The object's (mean) world scale: object-space lengths x this = world."""
-    import numpy as np
-    return float(np.cbrt(abs(np.linalg.det(np.array(obj.matrix_world)[:3, :3])))) or 1.0
-
-
 def world_ratio(src, tgt):
     """Scale factor that keeps a patch's world size when it moves from the
     object space of ``src`` to that of ``tgt`` (patches are intrinsic, in
     object-space lengths)."""
-    return object_scale(src) / object_scale(tgt)
+    from ..bridge.mesh import mean_scale
+    return mean_scale(src.matrix_world) / mean_scale(tgt.matrix_world)
 
 
 class OnePatch:

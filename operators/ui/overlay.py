@@ -117,19 +117,14 @@ def brush_circle(context, region, rv3d, xy, n=48):
     circle of the brush radius (world units) in the surface's tangent plane
     at the hit point; None when the mouse is not over the active mesh."""
     from bpy_extras import view3d_utils
+    from ..modal import cast_on_object, mouse_ray
     obj = context.active_object
     if obj is None or obj.type != "MESH":
         return None
-    origin = view3d_utils.region_2d_to_origin_3d(region, rv3d, xy)
-    direction = view3d_utils.region_2d_to_vector_3d(region, rv3d, xy)
-    M = obj.matrix_world
-    Mi = M.inverted()
-    ev = obj.evaluated_get(context.evaluated_depsgraph_get())
-    hit, loc, nrm, _i = ev.ray_cast(Mi @ origin, (Mi.to_3x3() @ direction).normalized())
-    if not hit:
+    hit = cast_on_object(obj, context.evaluated_depsgraph_get(), *mouse_ray(region, rv3d, xy))
+    if hit is None:
         return None
-    c = np.array(M @ loc)
-    nz = np.array((Mi.to_3x3().transposed() @ nrm).normalized())
+    c, nz = hit[0], hit[1]
     t = np.cross(nz, [1.0, 0, 0] if abs(nz[0]) < 0.9 else [0, 1.0, 0])
     t /= np.linalg.norm(t)
     u = np.cross(nz, t)
