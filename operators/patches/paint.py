@@ -99,14 +99,14 @@ def paint_stroke(obj, stroke_world, radius, spacing, mode="NEW", name="Patch"):
             return item, f"{item.name}: the stroke touched none of its points"
         if keep.sum() < 2:
             raise ContactEditError("Erasing would leave fewer than two points: delete the patch instead")
-        patches.read(obj, item, mesh)                      # checks the fingerprint first
+        patches.check_current(obj, item, mesh)
         new = AEPatch.from_points(mesh, f[keep], b[keep], name=item.name)
         patches.replace_points(obj, item, new, keep)
         return item, f"{item.name}: {int((~keep).sum())} points erased"
     f, b = sample_band(posed.world_vertices(), posed.F, S, radius, spacing)
     if mode == "ADD" and len(obj.contact_edit.patches):
         item = patches.item_at(obj, -1)
-        patches.read(obj, item, mesh)                      # checks the fingerprint first
+        patches.check_current(obj, item, mesh)
         of, ob = patches.surface_points(obj, item)
         pairs = np.concatenate([patches.pair_indices(item), np.full(len(f), -1)])
         patch = AEPatch.from_points(mesh, np.concatenate([of, f]), np.vstack([ob, b]), name=item.name)

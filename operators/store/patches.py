@@ -81,14 +81,21 @@ def _get(item, name, dtype, width=1):
     return out if width == 1 else out.reshape(-1, width)
 
 
-def read(obj, item, mesh=None):
-    """The stored AEPatch of ``item`` on ``obj`` (fingerprint checked)."""
-    from ...contact_edit.ae import AEPatch
-    from ...contact_edit.axis import Axis
+def check_current(obj, item, mesh=None):
+    """Refuse a patch made on an older topology of the object's mesh; returns
+    the (current) rest mesh."""
     mesh = mesh or surface(obj)
     if item.fingerprint != mesh.fingerprint:
         raise ContactEditError(f"The mesh of {obj.name} changed since patch '{item.name}' was made: "
                                "use Re-project")
+    return mesh
+
+
+def read(obj, item, mesh=None):
+    """The stored AEPatch of ``item`` on ``obj`` (fingerprint checked)."""
+    from ...contact_edit.ae import AEPatch
+    from ...contact_edit.axis import Axis
+    mesh = check_current(obj, item, mesh)
     axis = Axis.from_dict(json.loads(item.axis_json), mesh)
     return AEPatch(mesh, axis, _get(item, "axis_index", np.int32).astype(np.int64),
                    _get(item, "r", np.float32).astype(float), _get(item, "theta", np.float32).astype(float),
@@ -116,12 +123,13 @@ def pair_indices(item):
 
 def surface_points(obj, item):
     """SurfacePoints (faces, bary) of the stored points on the rest mesh;
-    patches written before these were stored are located from their rest
-    positions."""
+    patches written before these were stored, or on an older topology of the
+    mesh (until Re-project), are located from their stored rest positions."""
     from ...contact_edit.points import SurfacePoints
+    mesh = surface(obj)
     faces = _get(item, "face", np.int32).astype(np.int64)
-    if len(faces) and (faces.min() < 0 or faces.max() >= surface(obj).n_faces):
-        return SurfacePoints(*surface(obj).closest_points(positions(item)))
+    if item.fingerprint != mesh.fingerprint or (len(faces) and (faces.min() < 0 or faces.max() >= mesh.n_faces)):
+        return SurfacePoints(*mesh.closest_points(positions(item)))
     bary = _get(item, "bary", np.float32, 3).astype(float)
     return SurfacePoints(faces, bary / bary.sum(axis=1, keepdims=True))
 

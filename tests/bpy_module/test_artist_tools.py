@@ -361,3 +361,30 @@ def test_rays_are_cast_in_the_main_region_under_the_mouse():
     area.regions.append(overlap)
     assert view_under_mouse(area, NS(mouse_x=900, mouse_y=300)) is None    # a click on the sidebar
     assert view_under_mouse(area, NS(mouse_x=420, mouse_y=300))[0] is main
+
+
+def test_a_stale_patch_is_drawn_at_its_stored_positions():
+    """After a topology change (before Re-project) the stored triangles no
+    longer mean anything: the overlay's points come from the stored rest
+    positions, and editing still asks for Re-project."""
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    bpy.ops.mesh.primitive_ico_sphere_add(subdivisions=4, radius=0.05)
+    ball = bpy.context.active_object
+    P = np.array([[0, 0, 0.05], [0.006, 0, 0.0496], [0, 0.006, 0.0496]])
+    f, b = patches.surface(ball).closest_points(P)
+    ops.paint(object=ball.name, stroke=[{"name": "", "co": tuple(p)} for p in patches.surface(ball).positions(f, b)],
+              radius=0.006, spacing=0.001)
+    item = ball.contact_edit.patches[0]
+    P0 = patches.positions(item)
+    import bmesh
+    bm = bmesh.new()
+    bm.from_mesh(ball.data)
+    bmesh.ops.subdivide_edges(bm, edges=bm.edges[:], cuts=1, use_grid_fill=True)
+    bm.to_mesh(ball.data)
+    bm.free()
+    mesh = patches.surface(ball)
+    assert item.fingerprint != mesh.fingerprint
+    drawn = mesh.positions(*patches.surface_points(ball, item))
+    assert np.linalg.norm(drawn - P0, axis=1).max() < 0.002                 # on the new mesh, where it was
+    with pytest.raises(RuntimeError, match="Re-project"):
+        ops.paint(object=ball.name, stroke=[{"name": "", "co": tuple(P[0])}], mode="ADD")
