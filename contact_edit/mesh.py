@@ -146,6 +146,15 @@ class SurfaceMesh:
         return self._lazy("mean_edge_length", build)
 
     @property
+    def total_edge_length(self):
+        """Sum of the lengths of the mesh's undirected edges (mesh units)."""
+        def build():
+            e = np.linalg.norm(self.V[self.F[:, [1, 2, 0]]] - self.V[self.F], axis=2).reshape(-1)
+            h = np.arange(len(e))
+            return float(e[(self.opp < 0) | (h < self.opp)].sum())
+        return self._lazy("total_edge_length", build)
+
+    @property
     def components(self):
         """Per-face connected component label (faces sharing an edge)."""
         def build():
