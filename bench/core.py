@@ -107,6 +107,49 @@ def bench(n_faces):
     return mesh, patch, rows, raw_ms, err
 
 
+def irregular_bumpy(n_faces, seed=3, amp=0.08, lobes=30):
+    """A hard mesh: convex hull of random points on the sphere (irregular
+    triangles of very different sizes and shapes), with Gaussian bumps."""
+    rng = np.random.default_rng(seed)
+    P = rng.normal(size=(n_faces // 2 + 2, 3))
+    P /= np.linalg.norm(P, axis=1, keepdims=True)
+    F = ConvexHull(P).simplices
+    nrm = np.cross(P[F[:, 1]] - P[F[:, 0]], P[F[:, 2]] - P[F[:, 0]])
+    flip = np.einsum("ij,ij->i", nrm, P[F].mean(axis=1)) < 0
+    F[flip] = F[flip][:, [0, 2, 1]]
+    C = rng.normal(size=(lobes, 3))
+    C /= np.linalg.norm(C, axis=1, keepdims=True)
+    hgt = rng.uniform(-amp, amp, lobes)
+    r = 1 + (hgt * np.exp(-((P[:, None, :] - C[None]) ** 2).sum(axis=2) / 0.08)).sum(axis=1)
+    return P * r[:, None], F
+
+
+def bench_hard(n_faces=200_000):
+    """Pack a 1000-point patch on an irregular bumpy mesh (ms, error)."""
+    mesh = SurfaceMesh(*irregular_bumpy(n_faces))
+    mesh.tracer, mesh.aabb, mesh.face_frames, mesh.edge_graph
+    f, b = patch_points(mesh)
+    ms, patch = timed(lambda: AEPatch.from_points(mesh, f, b), repeat=3)
+    return mesh, ms, patch
+
+
+def bench_spe_origin(n_faces=10_000):
+    """SPE pack / reconstruct with the origin inside a face vs on a vertex."""
+    from contact_edit_ext.contact_edit import SPEPatch
+    mesh = SurfaceMesh(*bumpy_sphere(n_faces))
+    mesh.tracer, mesh.aabb, mesh.face_frames
+    f, b = patch_points(mesh, n=1000, axis_h=20, width_h=12)
+    i = int(np.argmin(np.linalg.norm(mesh.positions(f, b) - [0, 0, 1.05], axis=1)))
+    fo = int(f[i])
+    vo, vb = mesh.vertex_points([mesh.F[fo, 0]])
+    out = {}
+    for name, origin in (("face origin", (fo, np.full(3, 1 / 3))), ("vertex origin", (int(vo[0]), vb[0]))):
+        pack_ms, p = timed(lambda: SPEPatch.from_points(mesh, f, b, origin=origin), repeat=3)
+        rec_ms, _ = timed(p.reconstruct, repeat=3)
+        out[name] = (pack_ms, rec_ms)
+    return out
+
+
 def machine():
     import potpourri3d
     import scipy
@@ -128,6 +171,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", nargs="+", type=int, default=[10_000, 50_000, 200_000])
     ap.add_argument("--write", help="write the Markdown table to this file")
+    ap.add_argument("--hard-faces", type=int, default=200_000, help="faces of the irregular bumpy mesh")
     args = ap.parse_args(argv)
     results = []
     for n in args.sizes:
@@ -149,6 +193,16 @@ def main(argv=None):
                  " | ".join(f"{np.median(r[4]):.1e} / {r[4].max():.1e}" for r in results) + " |")
     lines.append("| patch points / axis points | - | " +
                  " | ".join(f"{r[1].count} / {r[1].axis.count}" for r in results) + " |")
+    hard_mesh, hard_ms, hard_patch = bench_hard(args.hard_faces)
+    lines.append(f"| pack on an irregular bumpy mesh ({hard_mesh.n_faces // 1000}k faces, budget 1000 ms) | 1000 | "
+                 f"{hard_ms:.0f} ({hard_ms / 1000:.2f}); {int(hard_patch.missed.sum())} of {hard_patch.count} "
+                 f"points missed, max pack error {hard_patch.pack_error.max():.1e} h |" + " |" * (len(results) - 1))
+    spe = bench_spe_origin()
+    (fp, fr), (vp, vr) = spe["face origin"], spe["vertex origin"]
+    lines.append(f"| SPE pack: face origin / vertex origin (target <= 2x) | - | {fp:.0f} / {vp:.0f} ms "
+                 f"({vp / fp:.2f}x) |" + " |" * (len(results) - 1))
+    lines.append(f"| SPE reconstruct: face origin / vertex origin (target <= 2x) | - | {fr:.1f} / {vr:.1f} ms "
+                 f"({vr / fr:.2f}x) |" + " |" * (len(results) - 1))
     table = "\n".join(lines)
     print(table)
     if args.write:

@@ -11,7 +11,7 @@ exp(log p) = p to ~1e-9 h.
 import numpy as np
 from scipy.spatial import cKDTree
 
-from . import tangent
+from . import args, tangent
 from .axis import Axis
 from .errors import ContactEditError
 from .geodesics import shoot, trace, _vhm_guess
@@ -19,9 +19,18 @@ from .local import LocalSurface
 from .mesh import SurfaceMesh
 from .models import ContactModel, check_dict
 from .paths import shortest_path, transport
+from .pointargs import direction as _direction, surface_point, surface_points
 
 SCHEMA_VERSION = 1
 MODEL = "AE"
+
+
+def _bools(name, value, n):
+    """A bool array of n entries (0/1 integers accepted, nothing else)."""
+    a = np.asarray(value)
+    if a.shape != (n,) or not (a.dtype == bool or (np.issubdtype(a.dtype, np.integer) and np.isin(a, (0, 1)).all())):
+        raise ContactEditError(f"{name} must be {n} booleans, got {a.dtype} of shape {a.shape}")
+    return a.astype(bool)
 
 
 def _check_component(mesh, faces):
@@ -91,24 +100,38 @@ class AEPatch(ContactModel):
     def surface(self):
         return self.mesh
 
-    def __init__(self, mesh, axis, point_axis, point_r, point_theta, name="Patch"):
+    def __init__(self, mesh, axis, point_axis, point_r, point_theta, name="Patch", pack_error=None,
+                 missed=None):
+        if not isinstance(mesh, SurfaceMesh):
+            raise ContactEditError(f"mesh must be a SurfaceMesh, got {type(mesh).__name__}")
+        if not isinstance(axis, Axis):
+            raise ContactEditError(f"axis must be an Axis, got {type(axis).__name__}")
         self.mesh = mesh
         self.axis = axis
-        self.point_axis = np.asarray(point_axis, np.int64).copy()
-        self.point_r = np.asarray(point_r, float).copy()
-        self.point_theta = np.asarray(point_theta, float).copy()
-        self.name = name
+        self.point_r = args.array("point_r", point_r, (None,)).copy()
+        n = len(self.point_r)
+        self.point_axis = args.indices("point_axis", point_axis, axis.count, "axis points").reshape(-1).copy()
+        self.point_theta = args.array("point_theta", point_theta, (n,)).copy()
+        if len(self.point_axis) != n:
+            raise ContactEditError(f"point_axis must have {n} entries (one per point), got {len(self.point_axis)}")
+        if (self.point_r < 0).any():
+            raise ContactEditError("point_r must be >= 0 (geodesic distances)")
+        self.pack_error = np.zeros(n) if pack_error is None else args.array("pack_error", pack_error, (n,)).copy()
+        self.missed = np.zeros(n, bool) if missed is None else _bools("missed", missed, n)
+        self.name = name if isinstance(name, str) else str(name)
         self.pairing = None
-        self.hit_boundary = np.zeros(len(self.point_r), bool)
-        if len(self.point_axis) and (self.point_axis.min() < 0 or self.point_axis.max() >= axis.count):
-            raise ContactEditError("Contact point refers to an axis point that does not exist")
+        self.hit_boundary = np.zeros(n, bool)
+        # bounded work: refuse traces far longer than the mesh before running them
+        args.check_trace_lengths(mesh, np.concatenate([[axis.lengths.sum()], self.point_r]),
+                                 f"Patch {self.name!r}")
 
     @property
     def count(self):
         return len(self.point_r)
 
     def copy(self):
-        p = AEPatch(self.mesh, self.axis.copy(), self.point_axis, self.point_r, self.point_theta, self.name)
+        p = AEPatch(self.mesh, self.axis.copy(), self.point_axis, self.point_r, self.point_theta, self.name,
+                    self.pack_error, self.missed)
         p.pairing = None if self.pairing is None else tuple(x.copy() for x in self.pairing)
         return p
 
@@ -120,7 +143,9 @@ class AEPatch(ContactModel):
         ``axis=None``: default axis between the farthest pair (heat distance);
         ``axis=[(f0, b0), (f1, b1), ...]``: shortest geodesics through them.
         """
-        faces, bary = mesh.check_points(faces, bary)
+        if not isinstance(mesh, SurfaceMesh):
+            raise ContactEditError(f"mesh must be a SurfaceMesh, got {type(mesh).__name__}")
+        faces, bary = surface_points(mesh, faces, bary)
         if len(faces) < 2:
             raise ContactEditError("A patch needs at least two contact points")
         _check_component(mesh, faces)
@@ -131,11 +156,13 @@ class AEPatch(ContactModel):
         elif isinstance(axis, Axis):
             ax = axis
         else:
-            pts = [(int(f), np.asarray(b, float)) for f, b in axis]
+            if isinstance(axis, (str, bytes)) or not hasattr(axis, "__len__"):
+                raise ContactEditError(f"axis must be None, an Axis or a list of surface points, got {axis!r}")
+            pts = [surface_point(mesh, p, f"axis point {i}") for i, p in enumerate(axis)]
             _check_component(mesh, np.array([f for f, _ in pts] + [faces[0]]))
             ax = axis_through(mesh, pts)
-        k, r, th = _embed(mesh, ax, faces, bary, local)
-        return cls(mesh, ax, k, r, th, name)
+        k, r, th, err, missed = _embed(mesh, ax, faces, bary, local)
+        return cls(mesh, ax, k, r, th, name, pack_error=err, missed=missed)
 
     # ------------------------------------------------------------ reconstruction
     def axis_state(self, mesh=None, axis_scale=1.0, mirror=False):
@@ -165,7 +192,8 @@ class AEPatch(ContactModel):
     def translate(self, face, bary):
         """Move a_1 to the surface point, parallel-transporting its direction
         along the shortest geodesic (thesis 4.4.4 translation)."""
-        f, b = self.mesh.check_points([face], [bary])
+        f, b = surface_point(self.mesh, (face, bary))
+        f, b = np.array([f]), b[None]
         ax = self.axis
         src = (ax.start_face, ax.start_bary)
         if np.linalg.norm(self.mesh.positions(f, b)[0] - self.mesh.positions([src[0]], src[1][None])[0]) \
@@ -180,11 +208,10 @@ class AEPatch(ContactModel):
         the 3D vector ``direction`` (mesh frame) projected onto the tangent
         plane there - no transport, so the patch keeps its orientation however
         far it jumps (e.g. across the gap between two fingers)."""
-        f, b = self.mesh.check_points([face], [bary])
-        d = np.asarray(direction, float).reshape(-1)
-        size = float(np.linalg.norm(d)) if d.shape == (3,) else 0.0
-        if not (np.isfinite(d).all() and size > 0):
-            raise ContactEditError(f"The direction must be a finite, non-zero 3D vector, got {direction!r}")
+        f, b = surface_point(self.mesh, (face, bary))
+        f, b = np.array([f]), b[None]
+        d = _direction("direction", direction)
+        size = float(np.linalg.norm(d))
         n = self.mesh.face_normals[tangent.projection_faces(self.mesh, f, b, d[None])[0][0]]
         if np.linalg.norm(d - (d @ n) * n) < 1e-6 * size:
             raise ContactEditError("The direction is along the surface normal there: "
@@ -200,21 +227,22 @@ class AEPatch(ContactModel):
 
     def rotate(self, angle):
         """Rotate the patch about a_1 by ``angle`` radians (CCW about the normal)."""
+        angle = args.number("angle", angle)
         ax = self.axis
         f, b, d = tangent.rotate(self.mesh, [ax.start_face], ax.start_bary[None], ax.start_dir[None],
-                                 np.array([float(angle)]))
+                                 np.array([angle]))
         self.axis = ax.copy(start_face=int(f[0]), start_bary=b[0], start_dir=d[0])
         return self
 
     def bend(self, k, angle):
         """Add ``angle`` radians to the turning angle of axis point k
         (0-based, 1 <= k <= m-2): an isometric-as-possible deformation."""
-        k = int(k)
-        if not 1 <= k <= self.axis.count - 2:
-            raise ContactEditError(
-                f"Axis point {k} cannot bend: choose an intermediate point 1..{self.axis.count - 2}")
+        if self.axis.count < 3:
+            raise ContactEditError("This axis has no intermediate point to bend at (only two axis points)")
+        k = args.number("k (an intermediate axis point)", k, lo=1, hi=self.axis.count - 2, integer=True)
+        angle = args.number("angle", angle)
         t = self.axis.turning.copy()
-        t[k - 1] += float(angle)
+        t[k - 1] += angle
         self.axis = self.axis.copy(turning=t)
         return self
 
@@ -225,6 +253,7 @@ class AEPatch(ContactModel):
         new = AEPatch.from_points(self.mesh, faces, bary, axis=[a, b], name=self.name)
         self.axis, self.point_axis, self.point_r, self.point_theta = (
             new.axis, new.point_axis, new.point_r, new.point_theta)
+        self.pack_error, self.missed = new.pack_error, new.missed
         return self
 
     def transfer(self, target, start, toward, mirror=True, radial_scale=1.0, axis_scale=1.0):
@@ -238,11 +267,16 @@ class AEPatch(ContactModel):
         """
         if not isinstance(target, SurfaceMesh):
             raise ContactEditError("Transfer target must be a SurfaceMesh")
-        for name, val in (("radial_scale", radial_scale), ("axis_scale", axis_scale)):
-            if not (np.isfinite(val) and val > 0):
-                raise ContactEditError(f"{name} must be a positive number, got {val}")
-        sf, sb = target.check_points([start[0]], [start[1]])
-        tf, tb = target.check_points([toward[0]], [toward[1]])
+        radial_scale = args.scale("radial_scale", radial_scale)
+        axis_scale = args.scale("axis_scale", axis_scale)
+        mirror = args.flag("mirror", mirror)
+        # bounded work: refuse before tracing anything
+        args.check_trace_lengths(target, np.concatenate([[self.axis.lengths.sum() * axis_scale],
+                                                         self.point_r * radial_scale]),
+                                 f"Patch {self.name!r} transferred with these scales")
+        sf, sb = surface_point(target, start, "start")
+        tf, tb = surface_point(target, toward, "toward")
+        sf, sb, tf, tb = np.array([sf]), sb[None], np.array([tf]), tb[None]
         h = target.mean_edge_length
         ps, pt = target.positions(sf, sb)[0], target.positions(tf, tb)[0]
         if np.linalg.norm(pt - ps) <= 1e-9 * h:
@@ -256,7 +290,8 @@ class AEPatch(ContactModel):
                             lengths=self.axis.lengths * float(axis_scale),
                             turning=-self.axis.turning if mirror else self.axis.turning.copy())
         out = AEPatch(target, ax, self.point_axis, self.point_r * float(radial_scale),
-                      -self.point_theta if mirror else self.point_theta, self.name)
+                      -self.point_theta if mirror else self.point_theta, self.name, self.pack_error,
+                      self.missed)
         out.reconstruct()
         ok = np.flatnonzero(~out.hit_boundary)
         out.pairing = (ok.copy(), ok.copy())
@@ -268,6 +303,9 @@ class AEPatch(ContactModel):
         same axis and point counts): a_1 along the geodesic a.a_1 -> b.a_1 with
         its direction transported and rotated by t x the difference; turning
         angles, lengths and (r, theta) linear.  Exact at t = 0 and t = 1."""
+        if not (isinstance(a, AEPatch) and isinstance(b, AEPatch)):
+            raise ContactEditError("Interpolation needs two AE patches")
+        t = args.number("t", t, lo=0.0, hi=1.0)
         if a.mesh is not b.mesh and a.mesh.fingerprint != b.mesh.fingerprint:
             raise ContactEditError("Interpolation needs two states of a patch on the same mesh")
         if a.axis.count != b.axis.count or a.count != b.count or not np.array_equal(a.point_axis, b.point_axis):
@@ -289,14 +327,15 @@ class AEPatch(ContactModel):
             f0, b0, d0 = path.start_dir
             psi = tangent.signed_angle(mesh, np.array([f0]), b0[None], d0[None],
                                        np.array([A.start_face]), A.start_dir[None])
-            res = trace(mesh, [f0], b0[None], d0[None], [t * path.length])
-            ef, eb, ed = res.faces, res.bary, res.dirs
+            ef, eb, ed, turned = path.at(mesh, t * path.length)
+            ef, eb, ed = np.array([ef]), eb[None], ed[None]
             fB, bB, dB = (x[0] for x in tangent.rotate(
                 mesh, np.array([path.end_face]),
-                np.clip(mesh.barycentric([path.end_face], path.points[-1:]), 0, None), path.end_dir[None], psi))
+                np.clip(mesh.barycentric([path.end_face], path.points[-1:]), 0, None), path.end_dir[None],
+                psi - path.total_turning))
             delta = tangent.signed_angle(mesh, np.array([fB]), bB[None], dB[None],
                                          np.array([B.start_face]), B.start_dir[None])
-            nf, nb, nd = tangent.rotate(mesh, ef, eb, ed, psi + t * delta)
+            nf, nb, nd = tangent.rotate(mesh, ef, eb, ed, psi - turned + t * delta)
         else:
             delta = tangent.signed_angle(mesh, np.array([A.start_face]), A.start_bary[None], A.start_dir[None],
                                          np.array([B.start_face]), B.start_dir[None])
@@ -305,7 +344,8 @@ class AEPatch(ContactModel):
         dth = (b.point_theta - a.point_theta + np.pi) % (2 * np.pi) - np.pi
         ax = A.copy(start_face=int(nf[0]), start_bary=nb[0], start_dir=nd[0],
                     lengths=lerp(A.lengths, B.lengths), turning=lerp(A.turning, B.turning))
-        return AEPatch(mesh, ax, a.point_axis, lerp(a.point_r, b.point_r), a.point_theta + t * dth, a.name)
+        return AEPatch(mesh, ax, a.point_axis, lerp(a.point_r, b.point_r), a.point_theta + t * dth, a.name,
+                       np.maximum(a.pack_error, b.pack_error), a.missed | b.missed)
 
     # ------------------------------------------------------------ persistence
     def to_dict(self):
@@ -320,6 +360,8 @@ class AEPatch(ContactModel):
                 "axis_index": self.point_axis.tolist(),
                 "r": self.point_r.tolist(),
                 "theta": self.point_theta.tolist(),
+                "pack_error": self.pack_error.tolist(),
+                "missed": self.missed.tolist(),
             },
         }
         if self.pairing is not None:
@@ -333,21 +375,33 @@ class AEPatch(ContactModel):
             check_dict(d, MODEL, SCHEMA_VERSION, mesh)
             p = d["points"]
             patch = cls(mesh, Axis.from_dict(d["axis"], mesh), p["axis_index"], p["r"], p["theta"],
-                        d.get("name", "Patch"))
-        except (KeyError, TypeError, ValueError) as exc:
+                        d.get("name", "Patch"), p.get("pack_error"), p.get("missed"))
+            if "pairing" in d:
+                pr = [args.indices("pairing", x, max(patch.count, 1), "points").reshape(-1)
+                      for x in d["pairing"]]
+                if len(pr) != 2 or len(pr[0]) != len(pr[1]):
+                    raise ContactEditError("pairing must be two index lists of equal length")
+                patch.pairing = tuple(pr)
+        except (KeyError, TypeError, ValueError, AttributeError, IndexError) as exc:
             if isinstance(exc, ContactEditError):
                 raise
             raise ContactEditError(f"Patch data is incomplete or malformed: {exc!r}") from None
-        if "pairing" in d:
-            patch.pairing = tuple(np.asarray(x, np.int64) for x in d["pairing"])
         return patch
 
     def __repr__(self):
         return f"AEPatch({self.name!r}, {self.count} points, {self.axis.count} axis points)"
 
 
+MISS_H = 0.05          # a point reconstructed farther than this (in h) from where it was painted is missed
+
+
 def _embed(mesh, ax, faces, bary, local):
-    """(axis index, r, theta) of every contact point for axis ``ax``."""
+    """(axis index, r, theta, pack_error, missed) of every contact point for
+    axis ``ax``.  Each point is shot from the axis point nearest by VHM logmap
+    length; a point the shot misses (> 1e-6 h) is retried from the chord
+    guess and from the next-nearest axis points (by VHM length), keeping the
+    best.  ``pack_error`` is the reconstruction error in h, measured by
+    reconstructing; ``missed`` = pack_error > MISS_H."""
     st = ax.walk()
     h = mesh.mean_edge_length
     P = mesh.positions(faces, bary)
@@ -363,22 +417,60 @@ def _embed(mesh, ax, faces, bary, local):
     need = np.unique(cand)
     R = np.full((len(P), kc), np.inf)
     TH = np.zeros((len(P), kc))
+    av = mesh.nearest_vertices(st.faces, st.bary)
     for a in need:
         rows, cols = np.nonzero(cand == a)
-        v = int(mesh.nearest_vertices(st.faces[a:a + 1], st.bary[a:a + 1])[0])
-        r, th = _vhm_guess(mesh, local, v, st.faces[a:a + 1], st.bary[a:a + 1], st.dirs[a:a + 1],
+        r, th = _vhm_guess(mesh, local, int(av[a]), st.faces[a:a + 1], st.bary[a:a + 1], st.dirs[a:a + 1],
                            faces[rows], bary[rows])
         R[rows, cols], TH[rows, cols] = r, th
-    best = np.argmin(R, axis=1)
+    rank = np.argsort(R, axis=1, kind="stable")
     rows = np.arange(len(P))
+    best = rank[:, 0]
     k = cand[rows, best]
-    r0, th0 = R[rows, best], TH[rows, best]
-    r, th, err = shoot(mesh, st.faces[k], st.bary[k], st.dirs[k], faces, bary, r0, th0)
+    r, th, err = shoot(mesh, st.faces[k], st.bary[k], st.dirs[k], faces, bary, R[rows, best], TH[rows, best])
     # points where the shot missed: retry from the chord guess, keep the better
     miss = np.flatnonzero(err > 1e-6 * h)
     if len(miss):
         r2, th2, err2 = shoot(mesh, st.faces[k[miss]], st.bary[k[miss]], st.dirs[k[miss]],
                               faces[miss], bary[miss])
         better = err2 < err[miss]
-        r[miss[better]], th[miss[better]] = r2[better], th2[better]
-    return k, r, th
+        r[miss[better]], th[miss[better]], err[miss[better]] = r2[better], th2[better], err2[better]
+    # still missing (e.g. in a saddle vertex's shadow): the next-nearest axis points
+    for j in range(1, kc):
+        miss = np.flatnonzero((err > 1e-6 * h) & np.isfinite(R[rows, rank[:, j]]))
+        if not len(miss):
+            break
+        c = rank[miss, j]
+        kk = cand[miss, c]
+        for guess in ((R[miss, c], TH[miss, c]), (None, None)):
+            r2, th2, err2 = shoot(mesh, st.faces[kk], st.bary[kk], st.dirs[kk], faces[miss], bary[miss],
+                                  *guess)
+            better = err2 < err[miss]
+            sel = miss[better]
+            r[sel], th[sel], err[sel], k[sel] = r2[better], th2[better], err2[better], kk[better]
+    # last resort: farther axis points (a point may hide behind a saddle from all near ones)
+    miss = np.flatnonzero(err > 1e-6 * h)
+    if len(miss) and st.count > kc:
+        kx = min(kc + 24, st.count)
+        _, far = cKDTree(A).query(P[miss], k=kx)
+        far = np.asarray(far).reshape(len(miss), kx)[:, kc:]
+        rows2 = np.repeat(miss, far.shape[1])
+        kk = far.reshape(-1)
+        r2, th2, err2 = shoot(mesh, st.faces[kk], st.bary[kk], st.dirs[kk], faces[rows2], bary[rows2])
+        e2 = err2.reshape(len(miss), -1)
+        j = np.argmin(e2, axis=1)
+        pick = np.arange(len(miss)) * far.shape[1] + j
+        better = err2[pick] < err[miss]
+        sel = miss[better]
+        r[sel], th[sel], err[sel], k[sel] = r2[pick][better], th2[pick][better], err2[pick][better], kk[pick][better]
+    pack_error = _reconstruction_error(mesh, st, k, r, th, P)
+    return k, r, th, pack_error, pack_error > MISS_H
+
+
+def _reconstruction_error(mesh, st, k, r, theta, P):
+    """|exp_{a_k}(r, theta) - P| / h per point, traced as reconstruct() does."""
+    f, b, d = tangent.rotate(mesh, st.faces[k], st.bary[k], st.dirs[k], theta)
+    res = trace(mesh, f, b, d, r)
+    zero = r <= 0
+    res.faces[zero], res.bary[zero] = st.faces[k[zero]], st.bary[k[zero]]
+    return np.linalg.norm(mesh.positions(res.faces, res.bary) - P, axis=1) / mesh.mean_edge_length

@@ -11,8 +11,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import tangent
+from . import args, tangent
 from .errors import ContactEditError
+from .pointargs import direction, surface_point
 from .geodesics import trace
 
 STRAIGHT_EPS = 1e-9      # |phi| below this is stored as exactly 0 (straight)
@@ -37,12 +38,12 @@ class Axis:
 
     def __init__(self, mesh, start_face, start_bary, start_dir, lengths, turning):
         self.mesh = mesh
-        f, b = mesh.check_points([start_face], [start_bary])
-        d = np.asarray(start_dir, float).reshape(1, 3)
+        f, b = surface_point(mesh, (start_face, start_bary), "axis start")
+        d = direction("axis start direction", start_dir).reshape(1, 3)
         self.start_face, self.start_bary, self.start_dir = (
-            x[0] for x in tangent.project_direction(mesh, f, b, d))
-        self.lengths = np.asarray(lengths, float).copy()
-        self.turning = np.asarray(turning, float).copy()
+            x[0] for x in tangent.project_direction(mesh, np.array([f]), b[None], d))
+        self.lengths = args.array("axis lengths", lengths, (None,)).copy()
+        self.turning = args.array("axis turning angles", turning, (None,)).copy()
         if len(self.turning) != max(len(self.lengths) - 1, 0):
             raise ContactEditError("An axis needs one turning angle per intermediate point")
         if len(self.lengths) == 0:
@@ -51,6 +52,7 @@ class Axis:
             raise ContactEditError("Axis lengths and angles must be finite numbers")
         if (self.lengths < 0).any():
             raise ContactEditError("Axis segment lengths must be positive")
+        args.check_trace_lengths(mesh, [self.lengths.sum()], "The axis")
 
     @property
     def count(self):
@@ -105,6 +107,8 @@ class Axis:
         """Derive all axis points.  ``axis_scale`` multiplies every segment
         (lambda_a), ``mirror`` negates the turning angles (a reflection)."""
         mesh = self.mesh if mesh is None else mesh
+        axis_scale = args.scale("axis_scale", axis_scale)
+        args.check_trace_lengths(mesh, [self.lengths.sum() * axis_scale], "The axis")
         m = self.count
         L = self.lengths * float(axis_scale)
         phi = -self.turning if mirror else self.turning

@@ -13,8 +13,9 @@ radians.
 """
 import numpy as np
 
-from . import tangent
+from . import args, tangent
 from .errors import ContactEditError
+from .pointargs import surface_point
 from .geodesics import trace, _vhm_guess
 from .local import LocalSurface
 from .mesh import SurfaceMesh
@@ -48,8 +49,10 @@ class _MeshDomain(_Domain):
         self.h = mesh.mean_edge_length
 
     def point(self, p):
-        f, b = self.s.check_points([p[0]], [p[1]])
-        return (int(f[0]), b[0])
+        return surface_point(self.s, p)
+
+    def check_radius(self, r):
+        args.check_trace_lengths(self.s, r, "The SPE patch")
 
     def xyz(self, p):
         return self.s.positions([p[0]], [p[1]])[0]
@@ -111,9 +114,8 @@ class _MeshDomain(_Domain):
     def along(self, a, b, t):
         """Surface point at fraction t of the geodesic a -> b."""
         path = shortest_path(self.s, a, b)
-        f0, b0, d0 = path.start_dir
-        res = trace(self.s, [f0], b0[None], d0[None], [t * path.length])
-        return (int(res.faces[0]), res.bary[0])
+        f, bary, _, _ = path.at(self.s, t * path.length)
+        return (f, bary)
 
     def same(self, a, b):
         return np.linalg.norm(self.xyz(a) - self.xyz(b)) <= 1e-12 * self.h
@@ -136,7 +138,15 @@ class _CloudDomain(_Domain):
         self.h = cloud.spacing
 
     def point(self, p):
-        return int(self.s.check_points([p])[0])
+        if np.ndim(p) != 0:
+            raise ContactEditError(f"A point-cloud point is one index, got {p!r}")
+        return int(args.indices("point", p, self.s.n_points, "cloud points"))
+
+    def check_radius(self, r):
+        cap = args.MAX_TRACE_FACTOR * self.s.n_points * self.h
+        if len(r) and float(np.max(r)) > cap:
+            raise ContactEditError(f"The SPE patch reaches {float(np.max(r)) / self.h:.3g} spacings from its "
+                                   f"origin, far beyond this cloud (check the scale)")
 
     def xyz(self, p):
         return self.s.P[p]

@@ -17,8 +17,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import tangent
+from . import args, tangent
 from .errors import ContactEditError
+from .pointargs import surface_point, surface_points
 from .local import LocalSurface
 
 
@@ -33,16 +34,22 @@ class Trace:
     paths: list = None      # optional: per trace (points (p,3), segment faces (p-1,))
 
 
-_MAX_ITER = 2 ** 62
+def max_iterations(mesh):
+    """Face crossings one trace may make: a trace of args.max_trace_length
+    (4x the total edge length, ~6 n_faces h) crosses ~1.5 edges per h, so
+    16 n_faces + 1024 is never reached by a legal trace; it only stops a
+    trace that would loop (a safety net behind the length check)."""
+    return 16 * mesh.n_faces + 1024
 
 
 def _polylines(mesh, faces, bary, dirs, lengths):
     # the bound C++ tracer directly: potpourri3d's wrapper only re-wraps arrays
     tr = mesh.tracer.bound_tracer
     vec = dirs * lengths[:, None]
+    cap = max_iterations(mesh)
     out = []
     for f, b, d, L in zip(faces.tolist(), bary, vec, lengths.tolist()):
-        out.append(None if L <= 0.0 else tr.trace_geodesic_from_face(f, b, d, _MAX_ITER))
+        out.append(None if L <= 0.0 else tr.trace_geodesic_from_face(f, b, d, cap))
     return out
 
 
@@ -54,13 +61,15 @@ def trace(mesh, faces, bary, dirs, lengths, paths=False):
     With ``paths=True`` each trace also returns its polyline and the face of
     every segment.
     """
-    faces = np.asarray(faces, np.int64)
-    bary = np.asarray(bary, float)
-    dirs = np.asarray(dirs, float)
-    lengths = np.broadcast_to(np.asarray(lengths, float), faces.shape).copy()
-    if not (np.isfinite(lengths).all() and np.isfinite(dirs).all()):
-        raise ContactEditError("Geodesic trace got a NaN or infinite direction/length")
+    faces = args.indices("faces", faces, mesh.n_faces, "mesh faces").reshape(-1)
     k = len(faces)
+    bary = args.array("bary", bary, (k, 3))
+    dirs = args.array("dirs", dirs, (k, 3))
+    L = args.array("lengths", lengths, (k,) if np.ndim(lengths) else ())
+    if (L < 0).any():
+        raise ContactEditError("lengths must be >= 0 (mesh units)")
+    lengths = np.broadcast_to(L, faces.shape).copy()
+    args.check_trace_lengths(mesh, lengths, "A geodesic trace")
     polys = _polylines(mesh, faces, bary, dirs, lengths)
     counts = np.array([2 if p is None else len(p) for p in polys], np.int64)
     start_pos = mesh.positions(faces, bary)
@@ -191,9 +200,17 @@ def shoot(mesh, src_faces, src_bary, ref_dirs, dst_faces, dst_bary, r0=None, the
     chord projected into the source tangent plane.  ``tol`` is relative to h.
     Returns (r, theta, err) with err the final 3D miss distance (mesh units).
     """
-    sf = np.asarray(src_faces, np.int64)
-    sb = np.asarray(src_bary, float)
-    ref = np.asarray(ref_dirs, float)
+    sf, sb = surface_points(mesh, src_faces, src_bary, "src")
+    dst_faces, dst_bary = surface_points(mesh, dst_faces, dst_bary, "dst")
+    if len(dst_faces) != len(sf):
+        raise ContactEditError(f"shoot needs one target per source, got {len(sf)} and {len(dst_faces)}")
+    ref = args.array("ref_dirs", ref_dirs, (len(sf), 3))
+    tol = args.positive("tol", tol)
+    max_iter = args.number("max_iter", max_iter, lo=1, hi=1000, integer=True)
+    if r0 is not None:
+        r0 = args.array("r0", r0, (len(sf),))
+    if theta0 is not None:
+        theta0 = args.array("theta0", theta0, (len(sf),))
     target = mesh.positions(dst_faces, dst_bary)
     start = mesh.positions(sf, sb)
     h = mesh.mean_edge_length
@@ -215,6 +232,7 @@ def shoot(mesh, src_faces, src_bary, ref_dirs, dst_faces, dst_bary, r0=None, the
     last_lat = np.zeros(k)
     last_dth = np.zeros(k)
     active = np.arange(k)
+    stall = np.zeros(k, np.int64)
     N = mesh.face_normals
     for it in range(max_iter):
         if not len(active):
@@ -229,6 +247,9 @@ def shoot(mesh, src_faces, src_bary, ref_dirs, dst_faces, dst_bary, r0=None, the
         e = target[a] - end
         err = np.linalg.norm(e, axis=1)
         better = err < best_err[a]
+        # a point whose miss has not shrunk by 10 % in 4 steps is not converging
+        # (e.g. behind a saddle vertex): stop spending traces on it
+        stall[a] = np.where(err < 0.9 * best_err[a], 0, stall[a] + 1)
         best_err[a[better]] = err[better]
         best_r[a[better]], best_th[a[better]] = r[a[better]], th[a[better]]
         done = err <= tol * h
@@ -251,7 +272,7 @@ def shoot(mesh, src_faces, src_bary, ref_dirs, dst_faces, dst_bary, r0=None, the
         th[a[upd]] += dth[upd]
         zero = r[a] <= 1e-14 * h
         r[a[zero]] = 0.0
-        active = a[upd & ~zero]
+        active = a[upd & ~zero & (stall[a] < 4)]
     th = (best_th + np.pi) % (2 * np.pi) - np.pi
     return best_r, th, best_err
 
@@ -267,10 +288,14 @@ def log_map(mesh, src_face, src_bary, ref_dir, faces, bary, refine=True, local=N
     exp(log p) = p to ~1e-9 h.  The VHM runs on a local submesh (``local``, or
     one built with ``radius``, default: reach every target + 4 h).
     """
-    faces, bary = mesh.check_points(faces, bary)
-    sf = np.array([int(src_face)])
-    sb = np.asarray(src_bary, float).reshape(1, 3)
-    ref = np.asarray(ref_dir, float).reshape(1, 3)
+    faces, bary = surface_points(mesh, faces, bary, "targets")
+    f0, b0 = surface_point(mesh, (src_face, src_bary), "source")
+    sf = np.array([f0])
+    sb = b0.reshape(1, 3)
+    ref = args.array("ref_dir", ref_dir, (3,)).reshape(1, 3)
+    refine = args.flag("refine", refine)
+    if radius is not None:
+        radius = args.positive("radius", radius)
     v = int(mesh.nearest_vertices(sf, sb)[0])
     if local is None:
         if radius is None:

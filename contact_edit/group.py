@@ -22,11 +22,11 @@ def _link(mesh, a, b):
     cannot hit b (long paths over saddles, e.g. finger to finger) - short
     legs through waypoints of the edge-flip geodesic."""
     try:
-        return [shortest_path(mesh, a, b)]
+        return shortest_path(mesh, a, b).parts
     except ContactEditError as e:
         first = e
-    return by_legs(mesh, a, b, lambda pts: [shortest_path(mesh, x, y, tol=0.25)
-                                            for x, y in zip(pts[:-1], pts[1:])], first)
+    return by_legs(mesh, a, b, lambda pts: [leg for x, y in zip(pts[:-1], pts[1:])
+                                            for leg in shortest_path(mesh, x, y, tol=0.25).parts], first)
 
 
 class PatchGroup:
@@ -77,6 +77,16 @@ class PatchGroup:
     @property
     def count(self):
         return sum(p.count for p in self.members)
+
+    @property
+    def pack_error(self):
+        """Members' per-point pack errors (h), concatenated in member order."""
+        return np.concatenate([p.pack_error for p in self.members])
+
+    @property
+    def missed(self):
+        """Members' per-point miss flags, concatenated in member order."""
+        return np.concatenate([p.missed for p in self.members])
 
     # ------------------------------------------------------------ operations (same names as AEPatch)
     def _proxy(self):
@@ -138,7 +148,7 @@ class PatchGroup:
             q = AEPatch(target, p.axis.copy(mesh=target, lengths=p.axis.lengths * axis_scale,
                                             turning=-p.axis.turning if mirror else p.axis.turning),
                         p.point_axis, p.point_r * radial_scale, -p.point_theta if mirror else p.point_theta,
-                        p.name)
+                        p.name, p.pack_error, p.missed)
             g.members.append(q)
         return g
 

@@ -136,3 +136,86 @@ class LocalSurface:
             raise ContactEditError("Internal: surface point outside the local region")
         vals = values[self.F[lf]]                     # (k,3,...) 
         return np.einsum("ki,ki...->k...", bary, vals)
+
+    # ------------------------------------------------------------ exact shortest paths
+    def point_path(self, a, b):
+        """Locally shortest geodesic between two surface points a, b = (global
+        face, bary) of the region: both are inserted as vertices of a copy of
+        the submesh (vertex: itself; edge point: edge split; face point: 1-to-3
+        split) and joined by an edge-flip geodesic (potpourri3d, exact on the
+        polyhedral surface).  Returns (points (p,3), at, vertices): the
+        polyline, and the polyline indices and global mesh vertices of the
+        interior points that are mesh vertices (where a shortest geodesic may
+        bend: saddle or boundary vertices), in path order."""
+        V, F = [self.V.copy()], self.F.copy()
+        orig = self.faces.copy()                  # global face of every (split) local face
+        n0 = len(self.V)
+        nv = [n0]
+        ends = []
+        for f, bary in (a, b):
+            F, orig, vid = _insert(self.mesh, V, nv, F, orig, int(f), np.asarray(bary, float))
+            ends.append(vid)
+        if ends[0] == ends[1]:
+            raise ContactEditError("The two points coincide: pick two different points")
+        import potpourri3d as pp3d
+        VV = np.vstack(V)
+        poly = np.asarray(pp3d.EdgeFlipGeodesicSolver(VV, F).find_geodesic_path(ends[0], ends[1]))
+        if len(poly) < 2 or not np.isfinite(poly).all():
+            raise ContactEditError("Internal: the edge-flip geodesic failed")
+        from scipy.spatial import cKDTree
+        h = self.mesh.mean_edge_length
+        dist, idx = cKDTree(self.V).query(poly[1:-1])
+        on = np.flatnonzero(dist <= 1e-7 * h)
+        return poly, on + 1, self.vertices[idx[on]]
+
+
+def _insert(mesh, V, nv, F, orig, face, bary, eps=1e-7):
+    """Insert surface point (global face, bary) as a vertex of the local mesh
+    (V: list of vertex blocks, nv: [vertex count], F local faces, orig their
+    global faces).  Returns (F, orig, vertex id)."""
+    P = mesh.positions([face], bary[None])[0]
+    cand = np.flatnonzero(orig == face)
+    if not len(cand):
+        raise ContactEditError("Internal: surface point outside the local region")
+    VV = np.vstack(V)
+    best, best_b = -1, None
+    for c in cand:                        # the sub-face holding P (a few at most)
+        T = VV[F[c]]
+        M = np.column_stack([T[1] - T[0], T[2] - T[0]])
+        x, *_ = np.linalg.lstsq(M, P - T[0], rcond=None)
+        bb = np.array([1 - x.sum(), x[0], x[1]])
+        if best < 0 or bb.min() > best_b.min():
+            best, best_b = c, bb
+    z = best_b < eps
+    tri = F[best].copy()
+    if z.sum() >= 2:
+        return F, orig, int(tri[np.argmax(best_b)])
+    vid = nv[0]
+    V.append(P[None])
+    nv[0] += 1
+    if z.sum() == 1:                      # split edge (c -> c+1) and the face across it
+        c = (int(np.argmax(z)) + 1) % 3
+        i, j, k = tri[c], tri[(c + 1) % 3], tri[(c + 2) % 3]
+        new = [[i, vid, k], [vid, j, k]]
+        rows = [best]
+        other = np.flatnonzero((F[:, 0] == j) & (F[:, 1] == i) | (F[:, 1] == j) & (F[:, 2] == i)
+                               | (F[:, 2] == j) & (F[:, 0] == i))
+        src = [orig[best]] * 2
+        if len(other):
+            o = int(other[0])
+            t = F[o]
+            s = int(np.flatnonzero(t == j)[0])           # corner j -> i
+            l = t[(s + 2) % 3]
+            new += [[j, vid, l], [vid, i, l]]
+            rows.append(o)
+            src += [orig[o]] * 2
+    else:                                 # 1-to-3 split
+        i, j, k = tri
+        new = [[i, j, vid], [j, k, vid], [k, i, vid]]
+        rows = [best]
+        src = [orig[best]] * 3
+    keep = np.ones(len(F), bool)
+    keep[rows] = False
+    F = np.vstack([F[keep], np.array(new, F.dtype)])
+    orig = np.concatenate([orig[keep], np.array(src, orig.dtype)])
+    return F, orig, vid

@@ -22,8 +22,11 @@ are flagged in ``foldover`` after ``reconstruct()`` (never silently moved).
 import numpy as np
 from scipy.spatial import cKDTree
 
+from . import args
+from .ae import MISS_H, _bools
 from .domains import _MeshDomain, _domain, _points
 from .errors import ContactEditError
+from .pointargs import direction
 from .models import ContactModel, check_dict
 
 SCHEMA_VERSION = 1
@@ -35,15 +38,22 @@ class SPEPatch(ContactModel):
     logmap coordinates of every point)."""
     MODEL = MODEL
 
-    def __init__(self, surface, origin, ref_dir, r, theta, name="Patch", crossing=None):
+    def __init__(self, surface, origin, ref_dir, r, theta, name="Patch", crossing=None, pack_error=None,
+                 missed=None):
         self.surface = surface
         self._d = _domain(surface)
         self.origin = self._d.point(origin)
-        self.ref_dir = self._d.project(self.origin, ref_dir)
-        self.r = np.asarray(r, float).copy()
-        self.theta = np.asarray(theta, float).copy()
-        self.name = name
-        self.crossing = np.zeros(len(self.r), bool) if crossing is None else np.asarray(crossing, bool)
+        self.ref_dir = self._d.project(self.origin, direction("ref_dir", ref_dir))
+        self.r = args.array("r", r, (None,)).copy()
+        n = len(self.r)
+        self.theta = args.array("theta", theta, (n,)).copy()
+        if (self.r < 0).any():
+            raise ContactEditError("r must be >= 0 (geodesic distances)")
+        self._d.check_radius(self.r)
+        self.name = name if isinstance(name, str) else str(name)
+        self.crossing = np.zeros(n, bool) if crossing is None else _bools("crossing", crossing, n)
+        self.pack_error = np.zeros(n) if pack_error is None else args.array("pack_error", pack_error, (n,)).copy()
+        self.missed = np.zeros(n, bool) if missed is None else _bools("missed", missed, n)
         self.foldover = self.crossing.copy()
         self.pairing = None
         self.toward = None
@@ -53,7 +63,8 @@ class SPEPatch(ContactModel):
         return len(self.r)
 
     def copy(self):
-        p = SPEPatch(self.surface, self.origin, self.ref_dir, self.r, self.theta, self.name, self.crossing)
+        p = SPEPatch(self.surface, self.origin, self.ref_dir, self.r, self.theta, self.name, self.crossing,
+                     self.pack_error, self.missed)
         p.pairing = None if self.pairing is None else tuple(x.copy() for x in self.pairing)
         p.toward = self.toward
         return p
@@ -88,6 +99,8 @@ class SPEPatch(ContactModel):
         r, th = d.log(origin, ref, pts)
         patch = cls(surface, origin, ref, r, th, name, crossing=_crossings(P, r, th, d.h))
         patch.toward = toward
+        patch.pack_error = _pack_error(d, pts, patch.reconstruct())
+        patch.missed = patch.pack_error > MISS_H
         return patch
 
     # ------------------------------------------------------------ reconstruction
@@ -124,7 +137,7 @@ class SPEPatch(ContactModel):
 
     def rotate(self, angle):
         """Rotate the patch about its origin by ``angle`` radians (CCW)."""
-        self.ref_dir = self._d.rotate(self.origin, self.ref_dir, float(angle))
+        self.ref_dir = self._d.rotate(self.origin, self.ref_dir, args.number("angle", angle))
         return self
 
     def transfer(self, target, start, toward, mirror=True, radial_scale=1.0):
@@ -132,15 +145,16 @@ class SPEPatch(ContactModel):
         origin goes to ``start``, the reference direction points along the
         geodesic toward ``toward``; ``mirror`` negates every theta (hand <->
         object); ``radial_scale`` scales every r.  ``pairing`` = identity."""
-        if not (np.isfinite(radial_scale) and radial_scale > 0):
-            raise ContactEditError(f"radial_scale must be a positive number, got {radial_scale}")
+        radial_scale = args.scale("radial_scale", radial_scale)
+        mirror = args.flag("mirror", mirror)
         d = _domain(target)
         s, t = d.point(start), d.point(toward)
         if d.same(s, t):
             raise ContactEditError("Transfer needs two different clicks: start point and direction")
         ref = d.direction_toward(s, t)
         out = SPEPatch(target, s, ref, self.r * float(radial_scale),
-                       -self.theta if mirror else self.theta, self.name, self.crossing)
+                       -self.theta if mirror else self.theta, self.name, self.crossing, self.pack_error,
+                       self.missed)
         out.toward = t
         idx = np.arange(self.count)
         out.pairing = (idx, idx.copy())
@@ -156,8 +170,10 @@ class SPEPatch(ContactModel):
             raise ContactEditError("Interpolation needs two states of a patch on the same surface")
         if a.count != b.count or not (np.allclose(a.r, b.r) and np.allclose(a.theta, b.theta)):
             raise ContactEditError("Interpolation needs two states of the same patch (equal stored points)")
+        if not (isinstance(a, SPEPatch) and isinstance(b, SPEPatch)):
+            raise ContactEditError("Interpolation needs two SPE patches")
         d = a._d
-        t = float(t)
+        t = args.number("t", t, lo=0.0, hi=1.0)
         if d.same(a.origin, b.origin):
             q, ref_a_at_b, ref_a_at_q = a.origin, a.ref_dir, a.ref_dir
         else:
@@ -179,25 +195,48 @@ class SPEPatch(ContactModel):
                "surface": self.surface.fingerprint, "origin": d.to_json(self.origin),
                "ref_dir": [float(x) for x in self.ref_dir],
                "r": self.r.tolist(), "theta": self.theta.tolist(),
-               "crossing": np.flatnonzero(self.crossing).tolist()}
+               "crossing": np.flatnonzero(self.crossing).tolist(),
+               "pack_error": self.pack_error.tolist(), "missed": self.missed.tolist()}
         if self.pairing is not None:
             out["pairing"] = [self.pairing[0].tolist(), self.pairing[1].tolist()]
         return out
 
     @classmethod
     def from_dict(cls, dd, surface):
-        check_dict(dd, MODEL, SCHEMA_VERSION, surface, key="surface")
-        d = _domain(surface)
-        crossing = np.zeros(len(dd["r"]), bool)
-        crossing[np.asarray(dd.get("crossing", []), np.int64)] = True
-        p = cls(surface, d.from_json(dd["origin"]), dd["ref_dir"], dd["r"], dd["theta"],
-                dd.get("name", "Patch"), crossing)
-        if "pairing" in dd:
-            p.pairing = tuple(np.asarray(x, np.int64) for x in dd["pairing"])
+        try:
+            check_dict(dd, MODEL, SCHEMA_VERSION, surface, key="surface")
+            d = _domain(surface)
+            r = args.array("r", dd["r"], (None,))
+            crossing = np.zeros(len(r), bool)
+            crossing[args.indices("crossing", dd.get("crossing", []), max(len(r), 1), "points")] = True
+            p = cls(surface, d.from_json(dd["origin"]), dd["ref_dir"], r, dd["theta"],
+                    dd.get("name", "Patch"), crossing, dd.get("pack_error"), dd.get("missed"))
+            if "pairing" in dd:
+                pr = [args.indices("pairing", x, max(p.count, 1), "points").reshape(-1) for x in dd["pairing"]]
+                if len(pr) != 2 or len(pr[0]) != len(pr[1]):
+                    raise ContactEditError("pairing must be two index lists of equal length")
+                p.pairing = tuple(pr)
+        except (KeyError, TypeError, ValueError, AttributeError, IndexError) as exc:
+            if isinstance(exc, ContactEditError):
+                raise
+            raise ContactEditError(f"Patch data is incomplete or malformed: {exc!r}") from None
         return p
 
     def __repr__(self):
         return f"SPEPatch({self.name!r}, {self.count} points, origin {self.origin})"
+
+
+def _pack_error(d, pts, rec):
+    """Per point, how far (in h) the reconstruction lands beyond the model's
+    resolution: on a mesh, past the farthest corner of the point's own face
+    (reconstruction picks a vertex); on a cloud, the distance to the point."""
+    P = d.s.positions(*pts)
+    Q = d.s.positions(*rec) if isinstance(rec, tuple) else d.s.positions(rec)
+    gap = np.linalg.norm(Q - P, axis=1)
+    if isinstance(d, _MeshDomain):
+        corners = d.s.V[d.s.F[pts[0]]]
+        gap = np.maximum(gap - np.linalg.norm(corners - P[:, None], axis=2).max(axis=1), 0.0)
+    return gap / d.h
 
 
 def _crossings(P, r, th, h, k=8):

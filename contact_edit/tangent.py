@@ -130,40 +130,76 @@ def vertex_fan(mesh, v):
     return fan
 
 
-def _fan_angle(mesh, fan, f, d):
-    """Fan angle of direction d (3D) at the fan's vertex; d is matched to the
-    wedge of the fan face it points into (d need not lie exactly in face f)."""
-    V, F = mesh.V, mesh.F
-    best = None
-    for i, (ff, c) in enumerate(zip(fan.faces, fan.corners)):
-        n = mesh.face_normals[ff]
-        dp = d - float(d @ n) * n
-        e = V[F[ff, (c + 1) % 3]] - V[F[ff, c]]
-        e = e / np.linalg.norm(e)
-        beta = math.atan2(float(np.cross(e, dp) @ n), float(e @ dp))
-        width = fan.offsets[i + 1] - fan.offsets[i]
-        inside = -1e-9 <= beta <= width + 1e-9
-        score = (ff == f, inside, float(np.linalg.norm(dp)))
-        if inside and (best is None or score > best[0]):
-            best = (score, fan.offsets[i] + min(max(beta, 0.0), width))
-    if best is None:     # outside every wedge (only at a boundary vertex): its first side
-        return 0.0
-    return best[1] * fan.scale
+def _padded_fans(mesh, verts):
+    """Fans of the given vertices as padded arrays (one row per vertex):
+    faces, corners (u, W), offsets (u, W+1; +inf past the end), count,
+    total, scale, boundary (u,).  A loop over distinct vertices only."""
+    fans = [vertex_fan(mesh, int(v)) for v in verts]
+    W = max(len(f.faces) for f in fans)
+    u = len(fans)
+    FA = np.zeros((u, W), np.int64)
+    CO = np.zeros((u, W), np.int64)
+    OFF = np.full((u, W + 1), np.inf)
+    cnt = np.empty(u, np.int64)
+    for i, f in enumerate(fans):
+        n = len(f.faces)
+        FA[i, :n], CO[i, :n], OFF[i, :n + 1], cnt[i] = f.faces, f.corners, f.offsets, n
+    total = np.array([f.total for f in fans])
+    scale = np.array([f.scale for f in fans])
+    bnd = np.array([bool(f.boundary) for f in fans])
+    return FA, CO, OFF, cnt, total, scale, bnd
 
 
-def _fan_direction(mesh, fan, alpha):
-    if fan.boundary:
-        b = min(max(alpha, 0.0), fan.total)
-    else:
-        b = (alpha % TWO_PI) / fan.scale
-    i = int(np.clip(np.searchsorted(fan.offsets, b, side="right") - 1, 0, len(fan.faces) - 1))
-    f, c = int(fan.faces[i]), int(fan.corners[i])
+def _wedge_edges(mesh, FA, CO):
+    """Unit first edge (corner c -> c+1) of every fan wedge (..., 3)."""
     V, F = mesh.V, mesh.F
-    e = V[F[f, (c + 1) % 3]] - V[F[f, c]]
-    e /= np.linalg.norm(e)
+    return _unit(V[F[FA, (CO + 1) % 3]] - V[F[FA, CO]])
+
+
+def _fan_angles(mesh, verts, faces, dirs):
+    """Fan angles (k,) of directions ``dirs`` at vertices ``verts`` (k,): each
+    direction is matched to the fan wedge it points into (preferring the
+    wedge of ``faces``, then the plane it lies closest to)."""
+    uv, inv = np.unique(verts, return_inverse=True)
+    FA, CO, OFF, cnt, total, scale, bnd = _padded_fans(mesh, uv)
+    ff, cc, off = FA[inv], CO[inv], OFF[inv]
+    W = FA.shape[1]
+    valid = np.arange(W)[None, :] < cnt[inv][:, None]
+    n = mesh.face_normals[ff]                                   # (k,W,3)
+    dp = dirs[:, None, :] - np.einsum("kj,kwj->kw", dirs, n)[..., None] * n
+    e = _wedge_edges(mesh, ff, cc)
+    beta = np.arctan2(np.einsum("kwj,kwj->kw", np.cross(e, dp), n), np.einsum("kwj,kwj->kw", e, dp))
+    width = np.where(valid, np.nan_to_num(off[:, 1:], posinf=0.0) - np.nan_to_num(off[:, :-1], posinf=0.0), 0.0)
+    inside = valid & (beta >= -1e-9) & (beta <= width + 1e-9)
+    norm = np.linalg.norm(dp, axis=2)
+    key = np.where(inside, 2.0 * (ff == faces[:, None]) + norm / np.maximum(norm.max(axis=1, keepdims=True),
+                                                                           1e-300), -np.inf)
+    i = np.argmax(key, axis=1)
+    r = np.arange(len(verts))
+    a = off[r, i] + np.clip(beta[r, i], 0.0, width[r, i])
+    a = np.where(inside.any(axis=1), a, 0.0)    # outside every wedge (boundary vertex): its first side
+    return a * scale[inv]
+
+
+def _fan_directions(mesh, verts, alpha):
+    """Directions at fan angles ``alpha`` (k,) at vertices ``verts``:
+    (faces, corners, dirs)."""
+    uv, inv = np.unique(verts, return_inverse=True)
+    FA, CO, OFF, cnt, total, scale, bnd = _padded_fans(mesh, uv)
+    b = np.where(bnd[inv], np.clip(alpha, 0.0, total[inv]), (alpha % TWO_PI) / scale[inv])
+    off = OFF[inv]
+    i = np.clip((off <= b[:, None]).sum(axis=1) - 1, 0, cnt[inv] - 1)
+    f, c = FA[inv, i], CO[inv, i]
+    e = _wedge_edges(mesh, f, c)
     n = mesh.face_normals[f]
-    beta = b - fan.offsets[i]
-    return f, c, math.cos(beta) * e + math.sin(beta) * np.cross(n, e)
+    beta = b - off[np.arange(len(b)), i]
+    return f, c, np.cos(beta)[:, None] * e + np.sin(beta)[:, None] * np.cross(n, e)
+
+
+def _fan_angle(mesh, fan, f, d):
+    """Fan angle of one direction (see :func:`_fan_angles`)."""
+    v = int(mesh.F[fan.faces[0], fan.corners[0]])
+    return float(_fan_angles(mesh, np.array([v]), np.array([f]), np.asarray(d, float)[None])[0])
 
 
 # ---------------------------------------------------------------- charts
@@ -183,9 +219,9 @@ def chart_angle(mesh, faces, bary, dirs):
             idx = e[move]
             cf[idx], d[idx] = hinge(mesh, faces[idx], elem[idx], d[idx])
     alpha = np.arctan2(np.einsum("ij,ij->i", d, Y[cf]), np.einsum("ij,ij->i", d, X[cf]))
-    for i in np.flatnonzero(kind == 2):
-        v = int(mesh.F[faces[i], elem[i]])
-        alpha[i] = _fan_angle(mesh, vertex_fan(mesh, v), int(faces[i]), dirs[i])
+    iv = np.flatnonzero(kind == 2)
+    if len(iv):
+        alpha[iv] = _fan_angles(mesh, mesh.F[faces[iv], elem[iv]], faces[iv], dirs[iv])
     return alpha
 
 
@@ -220,12 +256,12 @@ def chart_direction(mesh, faces, bary, alpha):
             nf, nd = hinge(mesh, faces[idx], elem[idx], dirs[idx])
             bary[idx] = rebary_edge(mesh, faces[idx], elem[idx], bary[idx], nf)
             faces[idx], dirs[idx] = nf, nd
-    for i in np.flatnonzero(kind == 2):
-        v = int(mesh.F[faces[i], elem[i]])
-        f, c, d = _fan_direction(mesh, vertex_fan(mesh, v), float(alpha[i]))
-        faces[i], dirs[i] = f, d
-        bary[i] = 0.0
-        bary[i, c] = 1.0
+    iv = np.flatnonzero(kind == 2)
+    if len(iv):
+        f, c, d = _fan_directions(mesh, mesh.F[faces[iv], elem[iv]], alpha[iv])
+        faces[iv], dirs[iv] = f, d
+        bary[iv] = 0.0
+        bary[iv, c] = 1.0
     return faces, bary, dirs
 
 
@@ -266,34 +302,48 @@ def projection_faces(mesh, faces, bary, vec):
     bary = np.asarray(bary, float).copy()
     t = np.asarray(vec, float)
     kind, elem = classify(bary)
-    for i in np.flatnonzero(kind == 2):
-        v = int(mesh.F[faces[i], elem[i]])
-        f, c = _wedge_face(mesh, v, t[i])
-        faces[i] = f
-        bary[i] = 0.0
-        bary[i, c] = 1.0
+    iv = np.flatnonzero(kind == 2)
+    if len(iv):
+        f, c = _wedge_faces(mesh, mesh.F[faces[iv], elem[iv]], t[iv])
+        faces[iv] = f
+        bary[iv] = 0.0
+        bary[iv, c] = 1.0
     return faces, bary
 
 
-def _wedge_face(mesh, v, vec):
-    """(face, corner) of the face around vertex v whose corner wedge holds
-    the direction ``vec`` (after projection into that face's plane); the
-    best-aligned wedge when none holds it exactly."""
+def _wedge_faces(mesh, verts, vecs):
+    """(faces, corners) (k,) of the faces around vertices ``verts`` whose
+    corner wedge holds ``vecs`` (after projection into that face's plane):
+    the first such face in vertex-face order, else the best-aligned wedge."""
     offs, vf = mesh.vertex_faces
-    best, best_score = None, -np.inf
-    for f in vf[offs[v]:offs[v + 1]]:
-        c = int(np.flatnonzero(mesh.F[f] == v)[0])
-        n = mesh.face_normals[f]
-        t = vec - (vec @ n) * n
-        e1 = mesh.V[mesh.F[f, (c + 1) % 3]] - mesh.V[v]
-        e2 = mesh.V[mesh.F[f, (c + 2) % 3]] - mesh.V[v]
-        s1, s2 = np.cross(e1, t) @ n, np.cross(t, e2) @ n
-        if s1 >= 0 and s2 >= 0:
-            return int(f), c
-        score = min(s1 / np.linalg.norm(e1), s2 / np.linalg.norm(e2)) / max(np.linalg.norm(t), 1e-300)
-        if score > best_score:
-            best, best_score = (int(f), c), score
-    return best
+    uv, inv = np.unique(verts, return_inverse=True)
+    cnt = offs[uv + 1] - offs[uv]
+    W = int(cnt.max())
+    j = np.arange(W)[None, :]
+    valid = j < cnt[:, None]
+    FA = vf[np.where(valid, offs[uv][:, None] + j, offs[uv][:, None])]
+    CO = np.argmax(mesh.F[FA] == uv[:, None, None], axis=2)
+    ff, cc, ok = FA[inv], CO[inv], valid[inv]
+    V, F = mesh.V, mesh.F
+    n = mesh.face_normals[ff]
+    t = vecs[:, None, :] - np.einsum("kj,kwj->kw", vecs, n)[..., None] * n
+    e1 = V[F[ff, (cc + 1) % 3]] - V[F[ff, cc]]
+    e2 = V[F[ff, (cc + 2) % 3]] - V[F[ff, cc]]
+    s1 = np.einsum("kwj,kwj->kw", np.cross(e1, t), n)
+    s2 = np.einsum("kwj,kwj->kw", np.cross(t, e2), n)
+    hold = ok & (s1 >= 0) & (s2 >= 0)
+    score = np.minimum(s1 / np.linalg.norm(e1, axis=2), s2 / np.linalg.norm(e2, axis=2)) / \
+        np.maximum(np.linalg.norm(t, axis=2), 1e-300)
+    score = np.where(ok, score, -np.inf)
+    i = np.where(hold.any(axis=1), np.argmax(hold, axis=1), np.argmax(score, axis=1))
+    r = np.arange(len(verts))
+    return ff[r, i], cc[r, i]
+
+
+def _wedge_face(mesh, v, vec):
+    """(face, corner) for one vertex (see :func:`_wedge_faces`)."""
+    f, c = _wedge_faces(mesh, np.array([v]), np.asarray(vec, float)[None])
+    return int(f[0]), int(c[0])
 
 
 def face_angle(mesh, faces, dirs):

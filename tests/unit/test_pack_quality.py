@@ -1,0 +1,101 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Per-point pack quality (pack_error, missed) on hard meshes, and the flags
+kept through copies, operations and save/reload; vectorised vertex charts."""
+import pathlib
+import sys
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
+from corpus import geometry  # noqa: E402
+
+from contact_edit_ext.contact_edit import AEPatch, PatchGroup, SPEPatch, SurfaceMesh, tangent  # noqa: E402
+from contact_edit_ext.contact_edit.ae import MISS_H  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def genus4():
+    return SurfaceMesh(*geometry.genus(4))
+
+
+def _disc(m, n, rng):
+    h = m.mean_edge_length
+    a = int(rng.integers(m.n_faces))
+    c = m.positions([a], [[1 / 3] * 3])[0]
+    near = np.argsort(np.linalg.norm(m.V - c, axis=1))[:n]
+    return m.closest_points(m.V[near] + rng.normal(scale=0.2 * h, size=(n, 3)))
+
+
+@pytest.fixture(scope="module")
+def packs(genus4):
+    rng = np.random.default_rng(1)
+    out = []
+    for _ in range(5):
+        f, b = _disc(genus4, int(rng.integers(100, 250)), rng)
+        out.append((f, b, AEPatch.from_points(genus4, f, b)))
+    return out
+
+
+def test_pack_error_is_the_measured_reconstruction_error(genus4, packs):
+    m = genus4
+    h = m.mean_edge_length
+    errs, flags = [], []
+    for f, b, p in packs:
+        rf, rb = p.reconstruct()
+        e = np.linalg.norm(m.positions(rf, rb) - m.positions(f, b), axis=1) / h
+        assert p.pack_error.shape == (p.count,) and p.missed.dtype == bool
+        assert np.abs(p.pack_error - e).max() <= 1e-9
+        assert np.array_equal(p.missed, p.pack_error > MISS_H)
+        errs.append(e)
+        flags.append(p.missed)
+    e, fl = np.concatenate(errs), np.concatenate(flags)
+    assert fl.mean() <= 0.005                 # before the retries: ~7 % of points > 0.05 h here
+    assert e[~fl].max(initial=0.0) <= MISS_H
+    assert np.median(e) <= 1e-8
+
+
+def test_flags_survive_copy_operations_and_save(genus4, packs):
+    m = genus4
+    _, _, p = packs[0]
+    p = p.copy()
+    p.missed[[0, 3]] = True
+    p.pack_error[[0, 3]] = [0.5, 2.0]
+    for q in (p.copy(), p.copy().rotate(0.3), AEPatch.from_dict(p.to_dict(), m),
+              p.transfer(m, (p.axis.start_face, p.axis.start_bary),
+                         (int(p.axis_points()[0][-1]), p.axis_points()[1][-1]))):
+        assert np.array_equal(q.missed, p.missed)
+        assert np.array_equal(q.pack_error, p.pack_error)
+    d = p.to_dict()
+    assert d["points"]["missed"][3] is True and d["points"]["pack_error"][3] == 2.0
+    del d["points"]["missed"], d["points"]["pack_error"]        # an old dict
+    old = AEPatch.from_dict(d, m)
+    assert not old.missed.any() and not old.pack_error.any()
+    g = PatchGroup([p, packs[1][2]])
+    assert g.missed.sum() == 2 + packs[1][2].missed.sum()
+    assert len(g.pack_error) == g.count
+
+
+def test_spe_pack_reports_points_beyond_their_face(genus4, packs):
+    m = genus4
+    f, b, _ = packs[1]
+    s = SPEPatch.from_points(m, f, b)
+    assert s.pack_error.shape == (s.count,)
+    assert np.array_equal(s.missed, s.pack_error > MISS_H)
+    assert s.missed.mean() <= 0.2
+    t = SPEPatch.from_dict(s.to_dict(), m)
+    assert np.array_equal(t.missed, s.missed) and np.allclose(t.pack_error, s.pack_error)
+
+
+def test_vertex_charts_round_trip_vectorised(genus4):
+    """chart_direction / chart_angle / projection at many vertex points at
+    once (no per-point loop) are inverse to each other."""
+    m = genus4
+    rng = np.random.default_rng(2)
+    f, b = m.vertex_points(rng.integers(0, m.n_vertices, 2000))
+    alpha = rng.uniform(-np.pi, np.pi, 2000)
+    cf, cb, cd = tangent.chart_direction(m, f, b, alpha)
+    back = tangent.chart_angle(m, cf, cb, cd)
+    assert np.abs((back - alpha + np.pi) % (2 * np.pi) - np.pi).max() <= 1e-9
+    pf, pb, pd = tangent.project_direction(m, cf, cb, cd)
+    assert np.abs(np.einsum("ij,ij->i", pd, cd) - 1).max() <= 1e-9
