@@ -25,8 +25,10 @@ class SurfaceMesh:
     """A manifold, consistently oriented triangle mesh (several components allowed).
 
     ``SurfaceMesh(V, F)`` raises :class:`ContactEditError` naming the first problem
-    (out-of-range or repeated index, zero-length edge, degenerate face, duplicate
-    face, non-manifold edge or vertex, inconsistent orientation).  The arrays are
+    (out-of-range or repeated index, a vertex too far away, zero-length edge,
+    degenerate or sliver face (quality below ``validation.MIN_FACE_QUALITY``),
+    duplicate face, non-manifold edge or vertex, inconsistent orientation).
+    :meth:`repaired` fixes all of these.  The arrays are
     copied and frozen; nothing invalid ever reaches potpourri3d.
     """
 
@@ -43,23 +45,59 @@ class SurfaceMesh:
     # ------------------------------------------------------------ construction
     @classmethod
     def from_soup(cls, V, F, tol=0.0):
-        """Weld vertices closer than ``tol`` (0 = identical positions) and drop
-        unreferenced ones, then validate.  Face order is kept, so face indices
-        and barycentric coordinates stay valid.  Returns ``(mesh, vertex_map)``
-        with ``vertex_map[i]`` the new index of input vertex i (-1 if dropped)."""
+        """Weld vertices closer than ``tol`` (0 = identical positions; mesh
+        units) and drop unreferenced ones, then validate.  Faces the weld
+        collapses (a repeated vertex) and faces it makes duplicates of
+        earlier ones are dropped; the other faces keep their order, so face
+        indices and barycentric coordinates stay valid up to the dropped
+        faces (``mesh.face_map``: output face -> input face).  Returns
+        ``(mesh, vertex_map)`` with ``vertex_map[i]`` the new index of input
+        vertex i (-1 if dropped).  For everything else (slivers,
+        non-manifold parts, orientation, components) use :meth:`repaired`."""
+        from .repair import weld
         V, F = as_arrays(V, F)
-        if tol > 0:
-            key = np.round(V / tol).astype(np.int64)
-        else:
-            key = V
-        _, first, inv = np.unique(key, axis=0, return_index=True, return_inverse=True)
-        inv = inv.reshape(-1)
+        if not np.isfinite(float(tol)) or tol < 0:
+            raise ContactEditError(f"tol must be a finite number >= 0, got {tol!r}")
+        inv = weld(V, tol)
         F2 = inv[F]
-        used = np.zeros(len(first), bool)
+        ok = (F2[:, 0] != F2[:, 1]) & (F2[:, 1] != F2[:, 2]) & (F2[:, 2] != F2[:, 0])
+        srt = np.sort(F2, axis=1)
+        _, first_face = np.unique(srt, axis=0, return_index=True)
+        uniq = np.zeros(len(F2), bool)
+        uniq[first_face] = True
+        keep = np.flatnonzero(ok & uniq)
+        if not len(keep):
+            raise ContactEditError(f"Welding at tol={tol:g} collapses every face of the mesh")
+        F2 = F2[keep]
+        used = np.zeros(int(inv.max()) + 1, bool)
         used[F2.reshape(-1)] = True
         remap = np.cumsum(used) - 1
         vmap = np.where(used[inv], remap[inv], -1)
-        return cls(V[first][used], remap[F2]), vmap
+        first = np.zeros(len(used), np.int64)
+        first[inv[::-1]] = np.arange(len(inv))[::-1]      # first input vertex of each weld class
+        mesh = cls(V[first][used], remap[F2])
+        mesh.face_map = keep
+        return mesh, vmap
+
+    @classmethod
+    def repaired(cls, V, F, tol=None, keep="largest"):
+        """A valid SurfaceMesh made from a broken one (the input arrays are
+        never modified).  See :func:`contact_edit.repair.repair` for the
+        steps, ``tol`` (weld distance in mesh units; None: 1e-6 of the
+        bounding-box diagonal) and ``keep`` ("largest" component or "all").
+
+        The mesh carries ``repair_report`` (list of dicts: kind, count,
+        first, message), ``vertex_map`` (input vertex -> output vertex or
+        -1), ``vertex_source`` (output vertex -> input vertex) and
+        ``face_map`` (output face -> input face)."""
+        from .repair import repair
+        r = repair(V, F, tol=tol, keep=keep)
+        mesh = cls(r.V, r.F)
+        mesh.repair_report = r.report
+        mesh.vertex_map = r.vertex_map
+        mesh.vertex_source = r.vertex_source
+        mesh.face_map = r.face_map
+        return mesh
 
     # ------------------------------------------------------------ basic data
     @property
@@ -107,13 +145,20 @@ class SurfaceMesh:
 
     @property
     def bary_matrices(self):
-        """(m,2,3) rows that map x - V[F0] to barycentric (b1, b2) in-plane."""
+        """(m,2,3) rows that map x - V[F0] to barycentric (b1, b2) in-plane
+        (x projected orthogonally into the face's plane).
+
+        Cross-product form, b1 = (e2 x n).d / |n|^2, b2 = (n x e1).d / |n|^2
+        with n = e1 x e2: its error grows as 1/quality, not 1/quality^2 as
+        the inverse Gram matrix did, and it never raises (the validator
+        refuses faces below ``validation.MIN_FACE_QUALITY``)."""
         def build():
             e1 = self.V[self.F[:, 1]] - self.V[self.F[:, 0]]
             e2 = self.V[self.F[:, 2]] - self.V[self.F[:, 0]]
-            E = np.stack([e1, e2], axis=2)                   # (m,3,2)
-            G = np.einsum("mki,mkj->mij", E, E)             # (m,2,2)
-            return np.einsum("mij,mkj->mik", np.linalg.inv(G), E)
+            n = np.cross(e1, e2)
+            nn = np.einsum("ij,ij->i", n, n)[:, None]
+            nn = np.where(nn > 0, nn, np.inf)
+            return np.stack([np.cross(e2, n) / nn, np.cross(n, e1) / nn], axis=1)
         return self._lazy("bary_matrices", build)
 
     @property

@@ -11,6 +11,27 @@ from scipy.sparse.csgraph import connected_components
 
 from .errors import ContactEditError
 
+# A face is refused when twice its area over its longest edge squared (its
+# "quality" q: ~0.87 equilateral, apex height / longest edge for a sliver)
+# is below this.  Barycentric round trips on a face lose ~1e-16 / q (measured
+# with the cross-product formula of ``SurfaceMesh.bary_matrices``: 7e-11 at
+# q = 1e-6, 7e-10 at 1e-7), so every accepted face keeps them below 1e-9.
+MIN_FACE_QUALITY = 1e-6
+# Coordinates beyond this overflow squared lengths and cross products
+# (|x|^4 must stay finite in float64) or lose all precision.
+MAX_COORDINATE = 1e30
+
+
+def face_quality(V, F):
+    """(m,) 2 * area / (longest edge)^2 of each face: 0 for a degenerate face,
+    sqrt(3)/2 for an equilateral one; the inverse of the conditioning of
+    barycentric coordinates on the face (dimensionless)."""
+    e = V[F[:, [1, 2, 0]]] - V[F]
+    L2 = (e * e).sum(axis=2).max(axis=1)
+    dbl = np.linalg.norm(np.cross(e[:, 0], -e[:, 2]), axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(L2 > 0, dbl / np.where(L2 > 0, L2, 1.0), 0.0)
+
 
 def as_arrays(V, F):
     """Return (V float64 (n,3), F int64 (m,3)) or raise ContactEditError."""
@@ -32,6 +53,12 @@ def as_arrays(V, F):
     bad = np.flatnonzero(~np.isfinite(V).all(axis=1))
     if len(bad):
         raise ContactEditError(f"Vertex {bad[0]} has a non-finite position (NaN or inf)")
+    far = np.flatnonzero(np.abs(V).max(axis=1) > MAX_COORDINATE)
+    if len(far):
+        v = int(far[0])
+        raise ContactEditError(
+            f"Vertex {v} is too far away (coordinate {np.abs(V[v]).max():.3g} exceeds {MAX_COORDINATE:g}, "
+            "so lengths overflow): move or rescale the mesh, or delete that vertex")
     return V, F
 
 
@@ -61,18 +88,29 @@ def check_mesh(V, F):
 
     e = V[F[:, [1, 2, 0]]] - V[F]                       # (m,3,3) edge vectors
     elen = np.linalg.norm(e, axis=2)
-    scale = max(float(np.ptp(V, axis=0).max()), 1e-300)
+    used = np.unique(F)
+    scale = float(np.ptp(V[used], axis=0).max())
+    if not np.isfinite(scale) or not np.isfinite(elen).all():
+        f = int(np.flatnonzero(~np.isfinite(elen).all(axis=1))[0]) if not np.isfinite(elen).all() else 0
+        raise ContactEditError(
+            f"Face {f} has coordinates so large that its edge lengths overflow: move or rescale the mesh")
+    scale = max(scale, 1e-300)
     zero = elen <= 1e-12 * scale
     if zero.any():
         f, c = map(int, np.argwhere(zero)[0])
         raise ContactEditError(
             f"Zero-length edge between vertices {F[f, c]} and {F[f, (c + 1) % 3]} "
             f"(face {f}): merge these duplicate vertices first")
-    dbl = np.linalg.norm(np.cross(e[:, 0], -e[:, 2]), axis=1)
-    degenerate = dbl <= 1e-10 * elen.max(axis=1) ** 2
+    q = face_quality(V, F)
+    degenerate = q < MIN_FACE_QUALITY
     if degenerate.any():
         f = int(np.flatnonzero(degenerate)[0])
-        raise ContactEditError(f"Face {f} is degenerate (zero area, its vertices are collinear)")
+        if q[f] <= 1e-12:
+            raise ContactEditError(f"Face {f} is degenerate (zero area, its vertices are collinear)")
+        raise ContactEditError(
+            f"Face {f} is a sliver (degenerate: height {q[f]:.1e} of its longest edge, below "
+            f"{MIN_FACE_QUALITY:g}), so barycentric coordinates on it are unreliable: "
+            "repair the mesh (SurfaceMesh.repaired) or dissolve the face")
 
     srt = np.sort(F, axis=1)
     fkey = (srt[:, 0] * n + srt[:, 1]) * n + srt[:, 2]

@@ -38,22 +38,57 @@ def mesh_from_arrays(bpy, name, V, F, smooth=True):
     return me
 
 
-def mesh_arrays(me):
-    """(V, F) float64 / int64 of a triangle mesh datablock (local space).
-    Polygons that are not triangles are split by Blender's loop triangles."""
+def polygon_corners(me):
+    """(corners, sizes): every polygon's vertex indices concatenated in
+    polygon order, and the polygons' corner counts (bulk foreach_get)."""
+    n_loops, n_polys = len(me.loops), len(me.polygons)
+    vi = np.empty(n_loops, np.int32)
+    me.loops.foreach_get("vertex_index", vi)
+    start = np.empty(n_polys, np.int32)
+    sizes = np.empty(n_polys, np.int32)
+    me.polygons.foreach_get("loop_start", start)
+    me.polygons.foreach_get("loop_total", sizes)
+    sizes = sizes.astype(np.int64)
+    offs = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64)
+    loop = np.repeat(start.astype(np.int64) - offs, sizes) + np.arange(int(sizes.sum()))
+    return vi[loop].astype(np.int64), sizes
+
+
+def mesh_triangles(me):
+    """(V, F, tri_poly) of a mesh datablock (local space): float64 (n,3),
+    int64 (T,3) triangles and each triangle's polygon index.  Triangles are
+    kept as they are; quads and n-gons are split by the core's
+    ``contact_edit.triangulate`` (never a degenerate triangle on collinear
+    corners, unlike Blender's loop triangles), k-2 triangles per k-gon in
+    polygon order (the numbering of ``loop_triangles[i].polygon_index``)."""
+    from ...contact_edit.triangulate import triangulate
     n = len(me.vertices)
     V = np.empty(3 * n, np.float32)
     me.vertices.foreach_get("co", V)
+    V = V.reshape(-1, 3).astype(float)
     sizes = np.empty(len(me.polygons), np.int32)
     me.polygons.foreach_get("loop_total", sizes)
     if len(sizes) and (sizes == 3).all():
         F = np.empty(3 * len(sizes), np.int32)
         me.polygons.foreach_get("vertices", F)
-    else:
-        me.calc_loop_triangles()
-        F = np.empty(3 * len(me.loop_triangles), np.int32)
-        me.loop_triangles.foreach_get("vertices", F)
-    return V.reshape(-1, 3).astype(float), F.reshape(-1, 3).astype(np.int64)
+        return V, F.reshape(-1, 3).astype(np.int64), np.arange(len(sizes), dtype=np.int64)
+    corners, sizes = polygon_corners(me)
+    F, tri_poly = triangulate(V, corners, sizes)
+    return V, F, tri_poly
+
+
+def mesh_arrays(me):
+    """(V, F) float64 / int64 of a mesh datablock (local space), polygons
+    triangulated as in :func:`mesh_triangles`."""
+    V, F, _ = mesh_triangles(me)
+    return V, F
+
+
+def triangle_polygons(me):
+    """Polygon index of each triangle of :func:`mesh_arrays` (T,) int64."""
+    sizes = np.empty(len(me.polygons), np.int32)
+    me.polygons.foreach_get("loop_total", sizes)
+    return np.repeat(np.arange(len(sizes), dtype=np.int64), sizes - 2)
 
 
 def world_arrays(obj, evaluated=False, depsgraph=None):

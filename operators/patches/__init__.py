@@ -8,6 +8,6 @@ at the end of an interactive tool), leaves the scene as it was, and runs
 through EXEC with explicit properties: object names, patch indices (-1 =
 the active patch), world-space points, angles in radians.  The interactive
 versions collect the same properties by picking on the posed surface."""
-from . import edit, manage, paint, transfer
+from . import edit, manage, paint, repair, transfer
 
-modules = (paint, edit, transfer, manage)
+modules = (paint, edit, transfer, manage, repair)

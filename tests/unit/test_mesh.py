@@ -119,3 +119,56 @@ def test_fingerprint_and_bad_points():
         m.check_points([0], [[0.5, 0.9, 0]])
     with pytest.raises(ContactEditError, match="NaN"):
         m.check_points([0], [[np.nan, 0, 1]])
+
+
+def _sliver(kind, eps):
+    """A triangle of longest edge 1 (rotated, off the origin) whose apex is
+    ``eps`` off it: a cap (apex mid-edge) or a needle (apex over an end)."""
+    T = np.array([[0, 0, 0], [1, 0, 0], [0.37 if kind == "cap" else 1.0, eps, 0]])
+    R = np.linalg.qr(np.random.default_rng(0).normal(size=(3, 3)))[0]
+    return T @ R.T + [0.3, -0.2, 0.5], np.array([[0, 1, 2]])
+
+
+def test_slivers_refused_or_exact():
+    """Apex heights 1e-2..1e-12 of the edge: accepted faces round-trip
+    barycentrics to < 1e-9 (measured 7e-11 at 1e-6), the others are refused
+    by name; nothing raises LinAlgError."""
+    rng = np.random.default_rng(1)
+    accepted, refused = [], []
+    for k in range(2, 13):
+        for kind in ("cap", "needle"):
+            V, F = _sliver(kind, 10.0 ** -k)
+            try:
+                m = SurfaceMesh(V, F)
+            except ContactEditError as e:
+                assert "Face 0" in str(e) and ("sliver" in str(e) or "degenerate" in str(e)), str(e)
+                refused.append(k)
+                continue
+            b = rng.dirichlet([1, 1, 1], 500)
+            err = np.abs(m.barycentric(np.zeros(500, int), m.positions(np.zeros(500, int), b)) - b).max()
+            assert err < 1e-9, (kind, k, err)
+            accepted.append(k)
+    assert set(range(2, 6)) <= set(accepted) and set(range(7, 13)) <= set(refused)   # 1e-6: the edge
+    V, F = _sliver("cap", 1e-8)
+    with pytest.raises(ContactEditError, match="Face 0 is a sliver"):
+        SurfaceMesh(V, F)
+
+
+def test_bary_matrices_never_raise():
+    V, F = _sliver("needle", 1e-13)
+    from contact_edit_ext.contact_edit.mesh import SurfaceMesh as SM
+    m = SM.__new__(SM)                           # bypass validation: the property alone
+    m.V, m.F, m._cache = V, F, {}
+    M = m.bary_matrices
+    assert M.shape == (1, 2, 3) and np.isfinite(M).all()
+    m.V = np.vstack([V[:2], V[1]])               # fully degenerate: zeros, not an error
+    m._cache = {}
+    assert np.isfinite(m.bary_matrices).all()
+
+
+def test_far_vertex_is_named():
+    V = TET_V.copy()
+    V[3] = [1e308, 0, 0]
+    _expect(V, TET_F, "Vertex 3", "too far away")
+    V[3] = [0, 1e200, 0]
+    _expect(V, TET_F, "Vertex 3", "too far away")
