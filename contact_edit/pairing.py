@@ -12,8 +12,21 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import args
 from .ae import AEPatch
 from .errors import ContactEditError
+from .models import ContactModel
+
+
+def _points3(name, a):
+    """(k, 3) finite float array; one point (3,) is accepted as (1, 3)."""
+    shape = (3,) if np.ndim(a) == 1 else (None, 3)
+    return args.array(name, a, shape).reshape(-1, 3)
+
+
+def _check_mesh(name, mesh):
+    if not all(hasattr(mesh, a) for a in ("V", "F", "aabb", "mean_edge_length")):
+        raise ContactEditError(f"{name} must be a SurfaceMesh, got {type(mesh).__name__}")
 
 
 def inside(mesh, xyz):
@@ -49,14 +62,17 @@ def pair_by_rays(xyz, normals, target, cutoff):
     Returns (index of kept source points, target faces, target bary,
     distance), distances in scene units, all <= ``cutoff``.
     """
-    xyz = np.asarray(xyz, float).reshape(-1, 3)
-    normals = np.asarray(normals, float).reshape(-1, 3)
+    _check_mesh("target", target)
+    xyz = _points3("xyz", xyz)
+    normals = _points3("normals", normals)
     if len(xyz) != len(normals):
-        raise ContactEditError("Each contact point needs one normal")
-    if not (np.isfinite(xyz).all() and np.isfinite(normals).all()):
-        raise ContactEditError("Contact points or normals contain NaN values")
-    if not cutoff > 0:
-        raise ContactEditError("The pairing cutoff distance must be positive")
+        raise ContactEditError(f"Each contact point needs one normal: {len(xyz)} points, "
+                               f"{len(normals)} normals")
+    nl = np.linalg.norm(normals, axis=1)
+    if len(nl) and not (nl > 1e-12).all():
+        raise ContactEditError(f"normals[{int(np.flatnonzero(nl <= 1e-12)[0])}] has zero length")
+    normals = normals / nl[:, None] if len(nl) else normals
+    cutoff = args.positive("cutoff", cutoff)
     ins = inside(target, xyz)
     dirs = np.where(ins[:, None], -normals, normals)
     # start a hair behind the point so a point exactly on the target still hits
@@ -82,10 +98,22 @@ class ContactPair:
     weight: float = 1.0
 
     def __post_init__(self):
-        h, o = (np.asarray(a, np.int64) for a in self.pairing)
-        if h.shape != o.shape:
-            raise ContactEditError(f"{self.name}: the pairing lists have different lengths")
+        if not isinstance(self.name, str):
+            raise ContactEditError(f"A contact pair's name must be a string, got {type(self.name).__name__}")
+        for side in ("hand", "obj"):
+            p = getattr(self, side)
+            if not (isinstance(p, ContactModel) and hasattr(p, "reconstruct")):
+                raise ContactEditError(f"{self.name}: the {side} side must be a patch, got "
+                                       f"{type(p).__name__}")
+        if not (isinstance(self.pairing, (tuple, list)) and len(self.pairing) == 2):
+            raise ContactEditError(f"{self.name}: the pairing must be (hand indices, object indices)")
+        h = args.indices(f"{self.name}: hand pairing", self.pairing[0], _count(self.hand), "hand points")
+        o = args.indices(f"{self.name}: object pairing", self.pairing[1], _count(self.obj), "object points")
+        if h.shape != o.shape or h.ndim != 1:
+            raise ContactEditError(f"{self.name}: the pairing lists have different lengths "
+                                   f"({h.size} and {o.size})")
         self.pairing = (h, o)
+        self.weight = args.number(f"{self.name}: weight", self.weight, lo=0.0)
 
     @classmethod
     def from_transfer(cls, hand_patch, transferred, weight=1.0):
@@ -110,9 +138,19 @@ class ContactPair:
 
     @classmethod
     def from_dict(cls, d, hand_mesh, object_mesh):
+        if not isinstance(d, dict):
+            raise ContactEditError(f"A saved contact pair must be a dict, got {type(d).__name__}")
+        missing = [k for k in ("name", "hand", "object", "pairing") if k not in d]
+        if missing:
+            raise ContactEditError(f"Saved contact pair {d.get('name', '?')!r} is damaged: no {missing[0]!r}")
         return cls(d["name"], AEPatch.from_dict(d["hand"], hand_mesh),
                    AEPatch.from_dict(d["object"], object_mesh), tuple(d["pairing"]),
-                   float(d.get("weight", 1.0)))
+                   d.get("weight", 1.0))
+
+
+def _count(patch):
+    n = getattr(patch, "count", None)
+    return int(n) if n is not None else len(patch.reconstruct()[0])
 
 
 def gather(pairs, object_mesh):
@@ -120,8 +158,11 @@ def gather(pairs, object_mesh):
     object xyz, object normals, per-point weights)."""
     if not pairs:
         raise ContactEditError("No contact pairs: transfer a hand patch onto the object first")
+    _check_mesh("object_mesh", object_mesh)
     out = [[], [], [], [], []]
     for p in pairs:
+        if not isinstance(p, ContactPair):
+            raise ContactEditError(f"gather() takes ContactPairs, got {type(p).__name__}")
         hf, hb, of, ob = p.points()
         if len(hf) == 0:
             raise ContactEditError(f"{p.name} has no paired points")

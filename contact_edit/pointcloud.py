@@ -11,6 +11,7 @@ import hashlib
 import numpy as np
 from scipy.spatial import cKDTree
 
+from . import args
 from .errors import ContactEditError
 
 
@@ -19,9 +20,15 @@ class PointCloud:
     the nearest neighbour (the cloud's "h")."""
 
     def __init__(self, P):
-        P = np.asarray(P, dtype=np.float64)
+        if isinstance(P, PointCloud):
+            raise ContactEditError("PointCloud() takes positions (n, 3), got a PointCloud: use it as it is")
+        try:
+            P = np.asarray(P, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ContactEditError(f"A point cloud needs an (n, 3) array of positions, got "
+                                   f"{type(P).__name__}") from None
         if P.ndim != 2 or P.shape[1] != 3:
-            raise ContactEditError("A point cloud needs an (n, 3) array of positions")
+            raise ContactEditError(f"A point cloud needs an (n, 3) array of positions, got shape {P.shape}")
         if len(P) < 8:
             raise ContactEditError("A point cloud needs at least 8 points")
         if not np.isfinite(P).all():
@@ -41,8 +48,12 @@ class PointCloud:
     def from_mesh(cls, V, F=None):
         """The vertices of a (possibly non-manifold, disconnected) mesh as a
         cloud: SPE works on scans that SurfaceMesh refuses (Fig. 4.7 a).
-        Duplicate vertices are merged."""
-        V = np.asarray(V, float)
+        Duplicate vertices are merged; ``F`` is not used (only checked)."""
+        V = args.array("V", V, (None, 3), finite=False)      # non-finite: refused by __init__, naming the point
+        if F is not None:
+            F = np.asarray(F)
+            if F.ndim != 2 or F.size and not np.issubdtype(F.dtype, np.integer):
+                raise ContactEditError(f"F must be integer faces (m, k), got {F.dtype} of shape {F.shape}")
         _, first = np.unique(np.round(V, 12), axis=0, return_index=True)
         return cls(V[np.sort(first)])
 
@@ -56,10 +67,12 @@ class PointCloud:
         return f"cloud-{self.n_points}-{h}"
 
     def check_points(self, indices):
-        idx = np.asarray(indices, np.int64).reshape(-1)
-        if len(idx) and (idx.min() < 0 or idx.max() >= self.n_points):
-            raise ContactEditError(f"Point index out of range (the cloud has {self.n_points} points)")
-        return idx
+        """Point indices (k,) int64 in 0..n-1; negative (wrapping), fractional
+        or boolean indices are refused."""
+        if isinstance(indices, tuple) and len(indices) == 2:
+            raise ContactEditError("Points on a point cloud are point indices, not (faces, bary): "
+                                   "this patch lives on a PointCloud")
+        return args.indices("point indices", indices, self.n_points, "cloud points").reshape(-1)
 
     def positions(self, indices):
         return self.P[self.check_points(indices)]
@@ -67,6 +80,9 @@ class PointCloud:
     def local(self, center, radius):
         """(indices, PointCloudHeatSolver) of the sub-cloud within ``radius``
         of point ``center`` (cached)."""
+        center = int(args.indices("center", center, self.n_points, "cloud points").reshape(-1)[0]) \
+            if np.ndim(center) == 0 else self.check_points(center)[0]
+        radius = args.positive("radius", radius)
         key = (int(center), round(float(radius) / self.spacing, 1))
         hit = self._solvers.get(key)
         if hit is None:

@@ -46,11 +46,22 @@ def _bary_array(bary, k):
 
 def _raw_mesh(V, F):
     if F is None:                  # a SurfaceMesh (or anything with .V and .F)
+        if not (hasattr(V, "V") and hasattr(V, "F")):
+            raise ContactEditError(f"Need a SurfaceMesh or vertices and triangles (V, F), got "
+                                   f"{type(V).__name__}")
         V, F = V.V, V.F
-    V = np.asarray(V, float)
-    F = np.asarray(F, np.int64)
+    try:
+        V = np.asarray(V, float)
+        F = np.asarray(F)
+    except (TypeError, ValueError):
+        raise ContactEditError("Vertices and triangles must be numeric arrays") from None
+    if F.size and not np.issubdtype(F.dtype, np.integer):
+        raise ContactEditError(f"Triangles must be integer vertex indices, got {F.dtype}")
+    F = F.astype(np.int64)
     if V.ndim != 2 or V.shape[1] != 3 or F.ndim != 2 or F.shape[1] != 3:
         raise ContactEditError(f"Need vertices (n, 3) and triangles (m, 3), got {V.shape} and {F.shape}")
+    if F.size and (F.min() < 0 or F.max() >= len(V)):
+        raise ContactEditError(f"Triangles refer to vertices outside 0..{len(V) - 1}")
     return V, F
 
 

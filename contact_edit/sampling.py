@@ -11,12 +11,14 @@ import math
 import numpy as np
 from scipy.spatial import cKDTree
 
+from . import args
 from .errors import ContactEditError
 from .points import SurfacePoints
 from .polyline import densify
 from .validation import as_arrays
 
 _NEIGHBOURS = 8        # dense stroke samples whose segments are measured per point
+MAX_STROKE_SAMPLES = 2_000_000   # dense stroke samples (KD-tree) a stroke may need
 
 
 def _positive(name, value):
@@ -54,6 +56,12 @@ class _Stroke:
         keep = np.concatenate([[True], (np.diff(S, axis=0) != 0).any(axis=1)])
         self.S = S[keep]
         self.step = float(step)
+        seg = np.linalg.norm(np.diff(self.S, axis=0), axis=1)
+        need = float(np.ceil(seg / self.step).sum()) if len(seg) else 1.0    # before allocating them
+        if not need <= MAX_STROKE_SAMPLES:
+            raise ContactEditError(
+                f"The stroke is {seg.sum():g} long, {need:.3g} times the brush step ({self.step:g}): "
+                f"more than {MAX_STROKE_SAMPLES} samples. Use a larger radius or a shorter stroke")
         self.D, self.seg = densify(self.S, step)
         self.tree = cKDTree(self.D)
 
@@ -132,18 +140,26 @@ def sample_band(V, F, stroke, radius, spacing, seed=0, max_points=200_000):
 
     ``V`` may be posed positions (same F as the rest mesh).  Raises
     ContactEditError for an empty stroke, a stroke that misses the mesh, fewer
-    than two points, or more than ``max_points`` expected points.
+    than two points, or more expected points than ``max_points`` or than the
+    work limit ``args.max_points(area, h)`` (at most ``args.MAX_POINTS_PER_H2``
+    points per h^2 of the touched faces' area, h = the mean edge length, or
+    radius / 4 if that is smaller: a dab may be finer than the mesh): both
+    are checked before any point is allocated.
     """
     radius = _positive("radius", radius)
     spacing = _positive("spacing", spacing)
-    if int(max_points) < 2:
-        raise ContactEditError(f"max_points must be at least 2, got {max_points!r}")
+    max_points = args.number("max_points", max_points, lo=2, integer=True)
+    seed = args.number("seed", seed, lo=0, integer=True)
     V, F = as_arrays(V, F)
     if F.min() < 0 or F.max() >= len(V):
         bad = int(np.flatnonzero((F < 0).any(axis=1) | (F >= len(V)).any(axis=1))[0])
         raise ContactEditError(f"Face {bad} refers to a vertex that does not exist ({len(V)} vertices)")
+    if not np.isfinite(V).all():
+        raise ContactEditError("The mesh has NaN or infinite vertex positions")
     S = _stroke_array(stroke)
-    stroke = _Stroke(S, 0.5 * min(radius, spacing))
+    # the KD-tree step only speeds up the exact distance test (``_within``):
+    # it follows the radius, never the (possibly tiny) spacing
+    stroke = _Stroke(S, 0.5 * radius)
     T = V[F]
     C = T.mean(axis=1)
     reach = np.linalg.norm(T - C[:, None], axis=2).max(axis=1)     # every point of face f is within reach_f of C_f
@@ -155,10 +171,15 @@ def sample_band(V, F, stroke, radius, spacing, seed=0, max_points=200_000):
     Tn = T[near]
     area = 0.5 * np.linalg.norm(np.cross(Tn[:, 1] - Tn[:, 0], Tn[:, 2] - Tn[:, 0]), axis=1)
     expected = float(area.sum()) / spacing ** 2
-    if expected > int(max_points):
+    # the work limit's length scale: the mesh's mean edge length, or the brush
+    # scale (radius / 4) where a dab is painted finer than the mesh
+    h = min(float(np.linalg.norm(T - np.roll(T, 1, axis=1), axis=2).mean()), 0.25 * radius)
+    limit = min(max_points, args.max_points(float(area.sum()), h))
+    if not expected <= limit:
+        finest = math.sqrt(float(area.sum()) / limit)
         raise ContactEditError(
-            f"The stroke would sample about {expected:.0f} points (more than {int(max_points)}): "
-            f"increase the spacing (now {spacing:g})")
+            f"The stroke would sample about {expected:.3g} points (more than {limit}, the limit for "
+            f"this area): increase the spacing to at least about {finest:.3g} (now {spacing:g})")
     rng = np.random.default_rng(seed)
     count = rng.poisson(area / spacing ** 2)
     faces = np.repeat(near, count)

@@ -25,12 +25,31 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..contact_edit import args
 from ..contact_edit.errors import ContactEditError
 from .defaults import GRASP
 
 DEFAULT_WEIGHTS = {"distance": GRASP.weight_distance, "normal": GRASP.weight_normal,
                    "prior": GRASP.weight_prior}
 METHODS = ("LD_SLSQP", "LD_LBFGS", "LD_MMA", "LN_BOBYQA", "LM")
+GRADIENTS = ("analytic", "forward")
+MAX_ITER = 10_000_000          # evaluations / iterations a solve may be asked for
+MAX_TARGET_REACH = 1e4         # targets farther than this many rig sizes from the skin are refused
+
+
+def check_bounds(rig, lower, upper, free=None):
+    """Refuse inverted or NaN DOF bounds, naming the DOF."""
+    names = rig.dof_names()
+    idx = np.arange(len(lower)) if free is None else np.asarray(free)
+    try:
+        args.bounds("DOF bounds", lower, upper)
+    except ContactEditError:
+        lo, hi = np.asarray(lower, float), np.asarray(upper, float)
+        bad = np.flatnonzero(np.isnan(lo) | np.isnan(hi) | (lo > hi))
+        k = int(idx[bad[0]]) if len(bad) else 0
+        raise ContactEditError(
+            f"The bounds of DOF {names[k]!r} are invalid (lower {lo[bad[0]]:g} > upper {hi[bad[0]]:g} or "
+            f"NaN): each DOF needs lower <= upper; fix the rig's limits") from None
 
 
 def default_prior_weights(rig, weight=DEFAULT_WEIGHTS["prior"]):
@@ -81,10 +100,13 @@ class GraspObjective:
     def __init__(self, rig, hand_faces, hand_bary, target_xyz, target_normals, theta0=None,
                  prior=None, weights=None, locked=None, length_unit=GRASP.length_unit):
         self.rig = rig
-        hf = np.asarray(hand_faces, np.int64).reshape(-1)
-        hb = np.asarray(hand_bary, float).reshape(-1, 3)
-        q = np.asarray(target_xyz, float).reshape(-1, 3)
-        m = np.asarray(target_normals, float).reshape(-1, 3)
+        if not all(hasattr(rig, a) for a in ("binding", "skin_vjp", "lower", "upper", "dofs")):
+            raise ContactEditError(f"rig must be a solvers.rig.Rig, got {type(rig).__name__}")
+        hf = args.indices("hand_faces", np.reshape(hand_faces, -1) if np.size(hand_faces) else
+                          np.zeros(0, np.int64), 2 ** 62, "hand faces")
+        hb = _rows3("hand_bary", hand_bary)
+        q = _rows3("target_xyz", target_xyz)
+        m = _rows3("target_normals", target_normals)
         n = len(hf)
         if n == 0:
             raise ContactEditError("No contact pairs: transfer a hand patch onto the object first")
@@ -95,15 +117,19 @@ class GraspObjective:
                         ("object normals", m)):
             if not np.isfinite(a).all():
                 raise ContactEditError(f"The {name} contain NaN or infinite values")
+        if hb.min() < -1e-6 or np.abs(hb.sum(axis=1) - 1.0).max() > 1e-6:
+            raise ContactEditError("hand_bary must be barycentric coordinates (each >= 0, summing to 1)")
         nm = np.linalg.norm(m, axis=1)
         if (nm < 1e-12).any():
             raise ContactEditError("An object normal has zero length")
         self.q, self.m = q, m / nm[:, None]
         self.bind = rig.binding(hf, hb)
-        if not (length_unit > 0 and np.isfinite(length_unit)):
-            raise ContactEditError("The length unit must be a positive number")
-        self.u = float(length_unit)
+        self.u = args.positive("length_unit", length_unit)
+        self._check_reach(q)
         w = dict(DEFAULT_WEIGHTS)
+        if weights is not None and not isinstance(weights, dict):
+            raise ContactEditError(f"weights must be a dict with keys distance, normal, prior, got "
+                                   f"{type(weights).__name__}")
         if weights:
             unknown = set(weights) - set(w)
             if unknown:
@@ -115,26 +141,36 @@ class GraspObjective:
         self.theta0 = rig.rest_theta.copy() if theta0 is None else rig.check_theta(theta0).copy()
         self.prior = rig.rest_theta.copy() if prior is None else rig.check_theta(prior).copy()
         self.scale = np.array([self.u if d.kind == "loc" else 1.0 for d in rig.dofs])
-        lock = np.zeros(rig.n_dofs, bool)
-        if locked is not None:
-            locked = np.asarray(locked)
-            if locked.dtype == bool:
-                if locked.shape != lock.shape:
-                    raise ContactEditError("The locked mask needs one entry per DOF")
-                lock = locked.copy()
-            else:
-                lock[locked.astype(np.int64)] = True
+        lock = locked_mask(locked, rig.n_dofs)
         self.free = np.flatnonzero(~lock)
         if len(self.free) == 0:
             raise ContactEditError("Every DOF is locked: unlock some bones to solve")
+        check_bounds(rig, rig.lower[self.free], rig.upper[self.free], self.free)
         self.lower = rig.lower[self.free]
         self.upper = rig.upper[self.free]
         self.n_eval = 0
 
+    def _check_reach(self, q):
+        """Targets absurdly far from the hand (e.g. 1e200) would overflow the
+        squared distances into an infinite objective: refuse them."""
+        X = self.bind.X
+        c = X.mean(axis=0)
+        size = max(float(np.linalg.norm(X.max(axis=0) - X.min(axis=0))),
+                   float(getattr(self.rig, "bounding_size", lambda: 0.0)()), self.u)
+        d = np.abs(q - c).max(axis=1)            # (no overflow at 1e200)
+        i = int(np.argmax(d))
+        if not d[i] <= MAX_TARGET_REACH * size:
+            raise ContactEditError(
+                f"target_xyz[{i}] is {d[i]:.3g} away from the hand, more than {MAX_TARGET_REACH:g} hand "
+                f"sizes ({MAX_TARGET_REACH * size:.3g}): check the target positions and their units")
+
     @staticmethod
     def _weight(v, n, name):
-        a = np.broadcast_to(np.asarray(v, float), (n,)).copy() if np.ndim(v) == 0 or np.size(v) == n \
-            else None
+        try:
+            v = np.asarray(v, float)
+        except (TypeError, ValueError):
+            raise ContactEditError(f"The {name} weights must be numbers, got {v!r}") from None
+        a = np.broadcast_to(v, (n,)).copy() if np.ndim(v) == 0 or np.size(v) == n else None
         if a is None:
             raise ContactEditError(f"The {name} weights need one value or one per item ({n})")
         if not np.isfinite(a).all() or (a < 0).any():
@@ -217,6 +253,13 @@ class SolveRequest:
     max_iter: int = GRASP.max_iter
     length_unit: float = GRASP.length_unit
 
+    def __post_init__(self):
+        check_options(self.method, self.max_iter)
+        self.length_unit = args.positive("length_unit", self.length_unit)
+        if getattr(self.rig, "n_dofs", None) is None:
+            raise ContactEditError(f"rig must be a solvers.rig.Rig, got {type(self.rig).__name__}")
+        locked_mask(self.locked, self.rig.n_dofs)
+
     def kwargs(self):
         return {f: getattr(self, f) for f in self.__dataclass_fields__}
 
@@ -243,11 +286,23 @@ def solve(rig, hand_faces, hand_bary, target_xyz, target_normals, theta0=None, p
     evaluation; returning True stops the solve (best point kept).
     ``max_iter`` bounds evaluations (NLopt) or iterations (LM).
     """
-    if method not in METHODS:
-        raise ContactEditError(f"Unknown solver {method!r}; choose one of {', '.join(METHODS)}")
+    check_options(method, max_iter, gradient)
+    fd_step = args.number("fd_step", fd_step, lo=0.0, hi=1.0, lo_open=True)
+    ftol_rel = args.number("ftol_rel", ftol_rel, lo=0.0, hi=1.0)
+    xtol_rel = args.number("xtol_rel", xtol_rel, lo=0.0, hi=1.0)
+    if callback is not None and not callable(callback):
+        raise ContactEditError(f"callback must be callable, got {type(callback).__name__}")
+    if stop_flag is not None and not callable(getattr(stop_flag, "is_set", None)):
+        raise ContactEditError("stop_flag must be a threading.Event (anything with is_set())")
     obj = GraspObjective(rig, hand_faces, hand_bary, target_xyz, target_normals, theta0, prior,
                          weights, locked, length_unit)
     x0 = np.clip(obj.theta0[obj.free], obj.lower, obj.upper)
+    f0 = obj.terms(obj.full(x0))
+    if not np.isfinite(f0["total"]):
+        bad = [k for k in ("distance", "normal", "prior") if not np.isfinite(f0[k])]
+        raise ContactEditError(f"The objective is not finite at the start pose ({', '.join(bad)} term): "
+                               "check the targets, the weights and the length unit")
+    obj.n_eval = 0
     t0 = time.perf_counter()
     history = []
     if method == "LM":
@@ -264,6 +319,46 @@ def solve(rig, hand_faces, hand_bary, target_xyz, target_normals, theta0=None, p
                        time=elapsed, status=status, method=method,
                        contact_distance={"mean": float(d.mean()), "max": float(d.max())},
                        normal_alignment=float(-(U * obj.m).sum(axis=1).mean()), history=history)
+
+
+def check_options(method, max_iter, gradient="analytic"):
+    """The solver options: a known method and gradient, 1 <= max_iter <= MAX_ITER (an integer)."""
+    if not isinstance(method, str) or method not in METHODS:
+        raise ContactEditError(f"Unknown solver {method!r}; choose one of {', '.join(METHODS)}")
+    args.choice("gradient", gradient, GRADIENTS)
+    args.number("max_iter", max_iter, lo=1, hi=MAX_ITER, integer=True)
+
+
+def locked_mask(locked, n):
+    """Bool mask (n,) of locked DOFs from None, a bool mask (n,) or DOF
+    indices; indices are never wrapped (-1) or truncated (0.7)."""
+    lock = np.zeros(n, bool)
+    if locked is None:
+        return lock
+    try:
+        a = np.asarray(locked)
+    except (TypeError, ValueError):
+        raise ContactEditError(f"locked must be DOF indices or a bool mask, got {locked!r}") from None
+    if a.dtype == bool:
+        if a.shape != (n,):
+            raise ContactEditError(f"The locked mask needs one entry per DOF ({n}), got shape {a.shape}")
+        return a.copy()
+    if a.size == 0:
+        return lock
+    lock[args.indices("locked", a.reshape(-1), n, "DOFs")] = True
+    return lock
+
+
+def _rows3(name, a):
+    try:
+        x = np.asarray(a, float)
+    except (TypeError, ValueError):
+        raise ContactEditError(f"{name} must be a numeric (n, 3) array") from None
+    if x.size == 0:
+        return x.reshape(0, 3)
+    if x.ndim != 2 or x.shape[1] != 3:
+        raise ContactEditError(f"{name} must have shape (n, 3), got {x.shape}")
+    return x
 
 
 def _solve_nlopt(obj, x0, method, max_iter, callback, history, gradient, fd_step, ftol_rel,

@@ -92,6 +92,22 @@ class Skeleton:
         return Rig(*self.values(), arm_world, X, N, weights, faces=faces)
 
 
+def _check_points(faces, bary, n_faces, what):
+    """(faces (k,) int64, bary (k, 3)) of surface points; fractional face
+    indices are refused, never truncated."""
+    f = np.asarray(faces)
+    if f.size and (f.dtype == bool or not np.issubdtype(f.dtype, np.number)
+                   or (np.issubdtype(f.dtype, np.floating) and not (np.mod(f, 1) == 0).all())):
+        raise ContactEditError(f"Contact point faces must be integer face indices, got {f.dtype}")
+    f = f.astype(np.int64).reshape(-1)
+    b = np.asarray(bary, float).reshape(-1, 3)
+    if len(b) != len(f):
+        raise ContactEditError(f"{len(f)} contact point faces but {len(b)} barycentric rows")
+    if len(f) and (f.min() < 0 or f.max() >= n_faces):
+        raise ContactEditError(f"A contact point refers to a face the {what} does not have")
+    return f, b
+
+
 class Binding:
     """Skin binding of n points: rest positions X, rest normals N (world),
     weights W (n, B).  Small bindings (contact points) keep the weighted rest
@@ -146,9 +162,10 @@ class Rig:
         self.order = list(order)
         self.loc0, self.rot0, self.scale0 = (np.asarray(a, float).copy() for a in (loc0, rot0, scale0))
         self.dofs = list(dofs)
-        self.lower = np.asarray(lower, float).copy()
-        self.upper = np.asarray(upper, float).copy()
-        self.rest_theta = np.asarray(rest_theta, float).copy()
+        self.lower = np.asarray(lower, float).copy().reshape(-1)
+        self.upper = np.asarray(upper, float).copy().reshape(-1)
+        self.rest_theta = np.asarray(rest_theta, float).copy().reshape(-1)
+        self._check_dofs()
         self.arm_world = np.asarray(arm_world, float)
         self.arm_world_inv = np.linalg.inv(self.arm_world)
         self.X = np.asarray(X, float)
@@ -184,6 +201,29 @@ class Rig:
         self._E = np.array([_GEN_LOC[d.axis] if d.kind == "loc" else _GEN_ROT[d.axis]
                             for d in self.dofs]).reshape(-1, 4, 4)
 
+    def _check_dofs(self):
+        """DOFs refer to existing bones and axes; bounds per DOF with lower <=
+        upper (a Blender limit may be infinite, never NaN); the rest pose is
+        finite and inside them."""
+        B, D = len(self.names), len(self.dofs)
+        for k, d in enumerate(self.dofs):
+            if not isinstance(d, Dof) or d.kind not in ("rot", "loc") or d.axis not in (0, 1, 2) \
+                    or not 0 <= d.bone < B:
+                raise ContactEditError(f"DOF {k} ({d!r}) must be a Dof of an existing bone, kind 'rot' or "
+                                       "'loc', axis 0..2")
+        for name, a in (("lower bounds", self.lower), ("upper bounds", self.upper),
+                        ("rest_theta", self.rest_theta)):
+            if a.shape != (D,):
+                raise ContactEditError(f"The rig's {name} need one value per DOF ({D}), got {a.size}")
+        bad = np.flatnonzero(np.isnan(self.lower) | np.isnan(self.upper) | (self.lower > self.upper))
+        if len(bad):
+            k = int(bad[0])
+            raise ContactEditError(
+                f"DOF {self.dofs[k].name!r} has inverted or NaN bounds (lower {self.lower[k]:g}, upper "
+                f"{self.upper[k]:g}): each DOF needs lower <= upper")
+        if not np.isfinite(self.rest_theta).all():
+            raise ContactEditError("The rig's rest_theta contains NaN or infinite values")
+
     # ------------------------------------------------------------ basics
     @property
     def n_dofs(self):
@@ -193,7 +233,10 @@ class Rig:
         return [d.name for d in self.dofs]
 
     def check_theta(self, theta):
-        theta = np.asarray(theta, float).reshape(-1)
+        try:
+            theta = np.asarray(theta, float).reshape(-1)
+        except (TypeError, ValueError):
+            raise ContactEditError(f"Pose vector must be {self.D} numbers, got {theta!r:.40}") from None
         if theta.shape != (self.D,):
             raise ContactEditError(f"Pose vector has {theta.size} values, the rig has {self.D} DOFs")
         if not np.isfinite(theta).all():
@@ -255,10 +298,7 @@ class Rig:
         for positions, LBS being linear)."""
         if self.faces is None:
             raise ContactEditError("This rig has no skin faces; bind points by vertex instead")
-        faces = np.asarray(faces, np.int64)
-        bary = np.asarray(bary, float)
-        if len(faces) and (faces.min() < 0 or faces.max() >= len(self.faces)):
-            raise ContactEditError("A contact point refers to a face the hand mesh does not have")
+        faces, bary = _check_points(faces, bary, len(self.faces), "hand mesh")
         idx = self.faces[faces]
         X = np.einsum("nc,ncd->nd", bary, self.X[idx])
         N = np.einsum("nc,ncd->nd", bary, self.N[idx])

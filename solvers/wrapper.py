@@ -11,7 +11,7 @@ whose binding snaps points onto the parts.  World space, scene units.
 import numpy as np
 
 from ..contact_edit.errors import ContactEditError
-from .rig import Binding, Rig
+from .rig import Binding, Rig, _check_points
 
 
 class Part:
@@ -74,10 +74,7 @@ class RigidPartsRig(Rig):
                          rest_theta, arm_world, X, N, W, faces=wrapper_F)
 
     def binding(self, faces, bary):
-        faces = np.asarray(faces, np.int64)
-        bary = np.asarray(bary, float)
-        if len(faces) and (faces.min() < 0 or faces.max() >= len(self.faces)):
-            raise ContactEditError("A contact point refers to a face the wrapper does not have")
+        faces, bary = _check_points(faces, bary, len(self.faces), "wrapper")
         P = np.einsum("nc,ncd->nd", bary, self.wrapper_V[self.faces[faces]])
         bone, X, N, _ = bind_to_parts(P, self.parts)
         W = np.zeros((len(P), len(self.names)))

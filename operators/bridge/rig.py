@@ -55,18 +55,39 @@ def _check_armature(arm_obj):
 
 def _limits(pb):
     """Per-axis (lo, hi) from an enabled LOCAL Limit Rotation constraint or the
-    add-on's stored per-bone bounds (``pb['contact_edit_limits']`` = 6 floats)."""
+    add-on's stored per-bone bounds (``pb['contact_edit_limits']`` = 6 floats).
+    An inverted (min > max) or non-finite limit is a ContactEditError naming
+    the bone and the axis (Blender would silently freeze that rotation)."""
     lim = {}
     stored = pb.get("contact_edit_limits")
-    if stored is not None and len(stored) == 6:
+    if stored is not None:
+        try:
+            vals = [float(v) for v in stored]
+        except (TypeError, ValueError):
+            vals = []
+        if len(vals) != 6:
+            raise ContactEditError(f"Bone {pb.name}: contact_edit_limits must be 6 numbers "
+                                   "(min X, max X, min Y, max Y, min Z, max Z)")
         for i, ax in enumerate(AXES):
-            lim[i] = (float(stored[2 * i]), float(stored[2 * i + 1]))
+            lim[i] = _limit(pb, ax, vals[2 * i], vals[2 * i + 1], "contact_edit_limits")
     for c in pb.constraints:
         if c.type == "LIMIT_ROTATION" and c.enabled and c.owner_space == "LOCAL":
             for i, ax in enumerate("xyz"):
                 if getattr(c, f"use_limit_{ax}"):
-                    lim[i] = (getattr(c, f"min_{ax}"), getattr(c, f"max_{ax}"))
+                    lim[i] = _limit(pb, ax.upper(), getattr(c, f"min_{ax}"), getattr(c, f"max_{ax}"),
+                                    f"Limit Rotation constraint '{c.name}'")
     return lim
+
+
+def _limit(pb, axis, lo, hi, where):
+    lo, hi = float(lo), float(hi)
+    if not (np.isfinite(lo) and np.isfinite(hi)):
+        raise ContactEditError(f"Bone {pb.name}, {axis} axis: the {where} limits must be finite")
+    if lo > hi:
+        raise ContactEditError(
+            f"Bone {pb.name}, {axis} axis: the {where} is inverted (min {np.degrees(lo):.4g}° > max "
+            f"{np.degrees(hi):.4g}°), which would freeze that rotation: swap min and max")
+    return lo, hi
 
 
 def _euler_channels(pb):

@@ -13,7 +13,7 @@ import numpy as np
 
 from ...contact_edit.errors import ContactEditError
 from ...contact_edit.points import SurfacePoints
-from .mesh import mean_scale, mesh_arrays, transform
+from .mesh import mean_scale, mesh_triangles, transform
 
 _REST = {}          # (mesh name, n vertices, n polygons) -> (SurfaceMesh, triangle -> polygon)
 # modifiers that move vertices (the posed surface follows them) ...
@@ -39,24 +39,14 @@ def _rest(obj):
     hit = _REST.get(key)
     if hit is not None:
         return hit
-    V, F = mesh_arrays(me)
+    V, F, tri_poly = mesh_triangles(me)
     try:
         mesh = SurfaceMesh(V, F)
     except ContactEditError as e:
         raise ContactEditError(f"{obj.name}: {e}") from None
-    tri_poly = _triangle_polygons(me, len(F))
     mesh_data_updated(me.name)                    # an older topology of the same mesh
     _REST[key] = (mesh, tri_poly)
     return mesh, tri_poly
-
-
-def _triangle_polygons(me, n_tris):
-    """Polygon index of each triangle of :func:`mesh_arrays`' triangulation."""
-    if n_tris == len(me.polygons):
-        return np.arange(n_tris)
-    out = np.empty(len(me.loop_triangles), np.int32)
-    me.loop_triangles.foreach_get("polygon_index", out)
-    return out.astype(np.int64)
 
 
 def surface(obj):

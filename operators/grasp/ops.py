@@ -121,7 +121,7 @@ class CONTACTEDIT_OT_contacts_from_pose(bpy.types.Operator):
         "hand": StringProperty(name="Skin"),
         "target": StringProperty(name="Object", description="Object to pair with (empty: panel setting)"),
         **contact_props(),
-        "min_points": IntProperty(name="Min Points", default=CONTACTS.min_points, min=2),
+        "min_points": IntProperty(name="Min Points", default=CONTACTS.min_points, min=2, max=100000),
         "use_panel_settings": BoolProperty(name="Use Panel Settings", default=False, options={"SKIP_SAVE"},
                                            description="Take distance and cutoff from the Grasp panel"),
         "report_path": REPORT_PATH,
@@ -173,7 +173,7 @@ class CONTACTEDIT_OT_make_wrapper(bpy.types.Operator):
     bl_options = {"REGISTER", "UNDO"}
 
     armature: StringProperty(name="Armature", description="Armature with bone-parented parts (empty: panel/active)")
-    voxel_size: FloatProperty(name="Voxel Size", default=0.002, min=1e-5, subtype="DISTANCE",
+    voxel_size: FloatProperty(name="Voxel Size", default=0.002, min=1e-5, max=1.0, subtype="DISTANCE",
                               description="Remesh resolution: smaller follows the parts closer")
     smooth: IntProperty(name="Smoothing", default=2, min=0, max=20)
 

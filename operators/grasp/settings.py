@@ -6,6 +6,9 @@ from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, Po
 
 from ...solvers.defaults import CONTACTS, GRASP
 
+MAX_WEIGHT = 1e6           # objective weights
+MAX_DISTANCE = 100.0       # contacts-from-pose distances (scene units)
+
 METHOD_ITEMS = [
     ("LD_SLSQP", "SLSQP", "NLopt SLSQP with the analytic gradient (default, fastest)"),
     ("LM", "Levenberg-Marq.", "Levenberg-Marquardt: least squares on the residuals (mujoco.minimize), "
@@ -36,14 +39,15 @@ def solver_props():
         "method": EnumProperty(name="Solver", items=METHOD_ITEMS, default=GRASP.method),
         "max_iter": IntProperty(name="Max Iterations", default=GRASP.max_iter, min=1, max=100000,
                                 description="Objective evaluations (NLopt) or iterations (LM)"),
-        "weight_distance": FloatProperty(name="Distance", default=GRASP.weight_distance, min=0.0,
+        "weight_distance": FloatProperty(name="Distance", default=GRASP.weight_distance, min=0.0, max=MAX_WEIGHT,
                                          description="lambda_d: weight of squared contact distances "
                                                      "(per length unit squared)"),
-        "weight_normal": FloatProperty(name="Normal", default=GRASP.weight_normal, min=0.0,
+        "weight_normal": FloatProperty(name="Normal", default=GRASP.weight_normal, min=0.0, max=MAX_WEIGHT,
                                        description="lambda_n: weight of normal anti-alignment"),
-        "weight_prior": FloatProperty(name="Prior", default=GRASP.weight_prior, min=0.0,
+        "weight_prior": FloatProperty(name="Prior", default=GRASP.weight_prior, min=0.0, max=MAX_WEIGHT,
                                       description="lambda_p: weight of the pose prior (per rad^2)"),
-        "length_unit": FloatProperty(name="Length Unit", default=GRASP.length_unit, min=1e-6, precision=4,
+        "length_unit": FloatProperty(name="Length Unit", default=GRASP.length_unit, min=1e-6, max=1e3,
+                                     precision=4,
                                      description="Scene units per distance unit of the objective "
                                                  "(0.01 = centimetres in a metre scene, as Table 5.1)"),
         "prior": EnumProperty(name="Prior", items=PRIOR_ITEMS, default=GRASP.prior),
@@ -55,9 +59,11 @@ def solver_props():
 def contact_props():
     """Contacts from Pose properties (panel settings and operator)."""
     return {
-        "distance": FloatProperty(name="Distance", default=CONTACTS.distance, min=0.0, subtype="DISTANCE",
+        "distance": FloatProperty(name="Distance", default=CONTACTS.distance, min=0.0, max=MAX_DISTANCE,
+                                  subtype="DISTANCE",
                                   description="Hand regions this close to the object are paired"),
-        "cutoff": FloatProperty(name="Cutoff", default=CONTACTS.cutoff, min=0.0, subtype="DISTANCE",
+        "cutoff": FloatProperty(name="Cutoff", default=CONTACTS.cutoff, min=1e-6, max=MAX_DISTANCE,
+                                subtype="DISTANCE",
                                 description="Drop pairs farther apart than this"),
     }
 

@@ -73,6 +73,18 @@ class PreparedSolve:
     options: dict
 
 
+def _refresh(op, hand_obj):
+    """Re-project the stale patches of the hand and of the objects it is
+    paired with (reported on the operator) before the pairs are read."""
+    seen = []
+    for ob in [hand_obj] + [it.paired_object for it in hand_obj.contact_edit.patches]:
+        if ob is not None and ob not in seen:
+            seen.append(ob)
+            message = patches.refresh(ob)
+            if message:
+                op.report({"WARNING"}, message)
+
+
 def prepare(context, op):
     """Read everything a solve needs, once.  The solver settings come from
     the operator's properties, or from the Grasp panel when the operator's
@@ -83,6 +95,7 @@ def prepare(context, op):
     opt = {k: getattr(src, k) for k in SOLVER_FIELDS}
     arm, hand_obj = resolve(context, op.armature, op.hand)
     rig = rig_of(arm, hand_obj, op.root)
+    _refresh(op, hand_obj)
     obj, pairs = patches.contact_pairs(hand_obj)      # the paired patches on the skin
     hf, hb, q, m, w = gather(pairs, bridge.surface_mesh(obj))
     current = bridge.get_pose(arm, rig)

@@ -7,6 +7,8 @@ from bpy.props import IntProperty, StringProperty
 
 from ...contact_edit.errors import ContactEditError
 
+MAX_ANGLE = 8.0 * 3.141592653589793      # rotate / bend angles (radians): four full turns either way
+
 
 def get_object(context, name, what="mesh"):
     obj = bpy.data.objects.get(name) if name else context.active_object
@@ -15,6 +17,24 @@ def get_object(context, name, what="mesh"):
     if obj is None or obj.type != "MESH":
         raise ContactEditError(f"Choose a {what} object")
     return obj
+
+
+def edit_object(op, context, name, what="mesh"):
+    """:func:`get_object`, with the object's stale patches (its mesh changed
+    since they were stored) re-projected first; the re-projection is
+    reported on ``op`` (a WARNING: the points moved)."""
+    from ..store import patches
+    obj = get_object(context, name, what)
+    message = patches.refresh(obj)
+    if message:
+        op.report({"WARNING"}, message)
+    return obj
+
+
+def world_point(name, value):
+    """A finite world-space point (3,) from a vector property."""
+    from ...contact_edit import args
+    return args.array(name, tuple(value), (3,))
 
 
 def surface_point(obj, co_world, posed=None):
@@ -36,4 +56,4 @@ def world_ratio(src, tgt):
 class OnePatch:
     """Mixin: the object and patch an operator works on."""
     object: StringProperty(name="Object", description="Mesh object (empty: the active object)")
-    index: IntProperty(name="Patch", default=-1, description="Patch index (-1: the active patch)")
+    index: IntProperty(name="Patch", default=-1, min=-1, description="Patch index (-1: the active patch)")

@@ -9,7 +9,7 @@ from ...contact_edit.errors import ContactEditError
 from ..modal import ClickTool, DragState, interactive, ray_cast
 from ..reporting import reports_errors
 from ..store import patches
-from .common import OnePatch, get_object, surface_point
+from .common import MAX_ANGLE, OnePatch, edit_object, surface_point, world_point
 
 
 class CONTACTEDIT_OT_default_axis(OnePatch, bpy.types.Operator):
@@ -21,7 +21,7 @@ class CONTACTEDIT_OT_default_axis(OnePatch, bpy.types.Operator):
     @reports_errors
     def execute(self, context):
         from ...contact_edit.ae import AEPatch
-        obj = get_object(context, self.object)
+        obj = edit_object(self, context, self.object)
         item = patches.item_at(obj, self.index)
         p = patches.read(obj, item)
         new = AEPatch.from_points(p.mesh, *p.reconstruct(), name=item.name)
@@ -41,10 +41,11 @@ class CONTACTEDIT_OT_new_axis(OnePatch, ClickTool, bpy.types.Operator):
 
     @reports_errors
     def execute(self, context):
-        obj = get_object(context, self.object)
+        obj = edit_object(self, context, self.object)
         item = patches.item_at(obj, self.index)
         p = patches.read(obj, item)
-        p.set_axis(surface_point(obj, self.start), surface_point(obj, self.end))
+        p.set_axis(surface_point(obj, world_point("start", self.start)),
+                   surface_point(obj, world_point("end", self.end)))
         patches.write(obj, item, p, pairs=patches.pair_indices(item))
         return {"FINISHED"}
 
@@ -63,14 +64,14 @@ class CONTACTEDIT_OT_drag(OnePatch, bpy.types.Operator):
     @reports_errors
     def execute(self, context):
         from ..bridge.surfaces import PosedSurface
-        obj = get_object(context, self.object)
+        obj = edit_object(self, context, self.object)
         state = getattr(self, "_state", None)
         members, core = patches.read_group(obj, patches.item_at(obj, self.index))
         if state is not None and state.moved:       # the interactive drag moved it along the mouse path
             core = state.current
         else:
             posed = PosedSurface(obj)
-            f, b = surface_point(obj, self.location, posed)
+            f, b = surface_point(obj, world_point("location", self.location), posed)
             if self.orientation == "KEEP":
                 DragState(core, posed).move(f, b)
             else:
@@ -83,11 +84,14 @@ class CONTACTEDIT_OT_drag(OnePatch, bpy.types.Operator):
         self._state = None
         if not interactive(context):
             return self.execute(context)
+        from ..store import snapshot
+        self._before = snapshot.take()          # Esc puts back a re-projection done here
         try:
-            obj = get_object(context, "")
+            obj = edit_object(self, context, "")
             _members, core = patches.read_group(obj, patches.item_at(obj, self.index))
             posed = PosedSurface(obj)
         except ContactEditError as e:
+            snapshot.restore(self._before)
             self.report({"WARNING"}, str(e))
             return {"CANCELLED"}
         self.object = obj.name
@@ -106,6 +110,7 @@ class CONTACTEDIT_OT_drag(OnePatch, bpy.types.Operator):
             overlay.set_preview(None)
             context.workspace.status_text_set(None)
             context.area.tag_redraw()
+            self._restore()
             return {"CANCELLED"}
         if event.type == "MOUSEMOVE":
             hit = ray_cast(context, event, obj)
@@ -123,9 +128,16 @@ class CONTACTEDIT_OT_drag(OnePatch, bpy.types.Operator):
             overlay.set_preview(None)
             context.workspace.status_text_set(None)
             if not self._state.moved:
+                self._restore()
                 return {"CANCELLED"}
             return self.execute(context)
         return {"RUNNING_MODAL"}
+
+    def _restore(self):
+        from ..store import snapshot
+        before = getattr(self, "_before", None)
+        if before is not None:
+            snapshot.restore(before)
 
 
 class CONTACTEDIT_OT_rotate(OnePatch, bpy.types.Operator):
@@ -133,11 +145,12 @@ class CONTACTEDIT_OT_rotate(OnePatch, bpy.types.Operator):
     bl_idname = "contact_edit.rotate"
     bl_label = "Rotate Patch"
     bl_options = {"REGISTER", "UNDO"}
-    angle: FloatProperty(name="Angle", subtype="ANGLE", description="Counter-clockwise about the normal")
+    angle: FloatProperty(name="Angle", subtype="ANGLE", min=-MAX_ANGLE, max=MAX_ANGLE,
+                         description="Counter-clockwise about the normal")
 
     @reports_errors
     def execute(self, context):
-        obj = get_object(context, self.object)
+        obj = edit_object(self, context, self.object)
         patches.edit(obj, self.index, lambda p: p.rotate(self.angle))
         return {"FINISHED"}
 
@@ -147,13 +160,13 @@ class CONTACTEDIT_OT_bend(OnePatch, bpy.types.Operator):
     bl_idname = "contact_edit.bend"
     bl_label = "Bend Patch"
     bl_options = {"REGISTER", "UNDO"}
-    axis_point: IntProperty(name="Axis Point", default=1, min=1,
+    axis_point: IntProperty(name="Axis Point", default=1, min=1, max=100000,
                             description="Intermediate axis point (1 .. m-2)")
-    angle: FloatProperty(name="Angle", subtype="ANGLE")
+    angle: FloatProperty(name="Angle", subtype="ANGLE", min=-MAX_ANGLE, max=MAX_ANGLE)
 
     @reports_errors
     def execute(self, context):
-        obj = get_object(context, self.object)
+        obj = edit_object(self, context, self.object)
         patches.edit(obj, self.index, lambda p: p.bend(self.axis_point, self.angle))
         return {"FINISHED"}
 

@@ -6,7 +6,7 @@ from bpy.props import StringProperty
 from ...contact_edit.errors import ContactEditError
 from ..reporting import reports_errors
 from ..store import patches
-from .common import OnePatch, get_object
+from .common import OnePatch, edit_object, get_object
 
 
 class CONTACTEDIT_OT_group(bpy.types.Operator):
@@ -62,7 +62,7 @@ class CONTACTEDIT_OT_duplicate_patch(OnePatch, bpy.types.Operator):
 
     @reports_errors
     def execute(self, context):
-        obj = get_object(context, self.object)
+        obj = edit_object(self, context, self.object)
         item = patches.item_at(obj, self.index)
         patches.add_patch(obj, patches.read(obj, item), item.name, color=tuple(item.color))
         return {"FINISHED"}
@@ -82,8 +82,10 @@ class CONTACTEDIT_OT_reproject(OnePatch, bpy.types.Operator):
             items = [patches.item_at(obj, self.index)]
         else:
             items = [it for it in obj.contact_edit.patches if it.fingerprint != mesh.fingerprint]
-        done = patches.reproject(obj, items)
-        self.report({"INFO"}, f"{done} patch(es) re-projected onto {obj.name}")
+        moved = {}
+        done = patches.reproject(obj, items, moved)
+        worst = f", max displacement {max(moved.values()):.2g} h" if moved else ""
+        self.report({"INFO"}, f"{done} patch(es) re-projected onto {obj.name}{worst}")
         return {"FINISHED"}
 
 

@@ -9,7 +9,12 @@ from ...contact_edit.errors import ContactEditError
 from ..modal import StrokeState, interactive, ray_cast
 from ..reporting import reports_errors
 from ..store import patches
-from .common import get_object
+from .common import edit_object, get_object
+
+
+MIN_LENGTH = 1e-5          # brush radius / spacing limits (world units)
+MAX_RADIUS = 10.0
+MAX_SPACING = 1.0
 
 
 class ContactEditStrokePoint(bpy.types.PropertyGroup):
@@ -69,6 +74,8 @@ class CONTACTEDIT_OT_patch_from_selection(bpy.types.Operator):
     def execute(self, context):
         from ...contact_edit.ae import AEPatch
         obj = get_object(context, self.object)
+        if not self.name.strip():
+            raise ContactEditError("name: give the patch a name")
         if obj.mode == "EDIT":
             obj.update_from_editmode()
         sel = _selection(obj, self.source, self.group, self.attribute, self.threshold)
@@ -126,10 +133,10 @@ class CONTACTEDIT_OT_paint(bpy.types.Operator):
     object: StringProperty(name="Object")
     stroke: CollectionProperty(type=ContactEditStrokePoint, name="Stroke",
                                description="World-space stroke points on the surface (one point: a dab)")
-    radius: FloatProperty(name="Radius", default=0.004, min=1e-6, subtype="DISTANCE",
+    radius: FloatProperty(name="Radius", default=0.004, min=MIN_LENGTH, max=MAX_RADIUS, subtype="DISTANCE",
                           description="Half width of the painted band (the tool's Brush Radius when "
                                       "painting in the viewport)")
-    spacing: FloatProperty(name="Spacing", default=0.0008, min=1e-5, subtype="DISTANCE",
+    spacing: FloatProperty(name="Spacing", default=0.0008, min=MIN_LENGTH, max=MAX_SPACING, subtype="DISTANCE",
                            description="Distance between painted points (the tool's Spacing when painting "
                                        "in the viewport)")
     mode: EnumProperty(name="Mode", items=[("NEW", "New", "A new patch"),
@@ -139,8 +146,10 @@ class CONTACTEDIT_OT_paint(bpy.types.Operator):
 
     @reports_errors
     def execute(self, context):
-        obj = get_object(context, self.object)
+        obj = edit_object(self, context, self.object)       # radius/spacing: reporting.check_properties
         S = np.array([p.co for p in self.stroke], float).reshape(-1, 3)
+        if not np.isfinite(S).all() or (np.abs(S) >= 3e38).any():
+            raise ContactEditError("stroke: every stroke point must be finite (world space)")
         _item, message = paint_stroke(obj, S, self.radius, self.spacing, self.mode, self.name)
         self.report({"INFO"}, message)
         return {"FINISHED"}
@@ -151,6 +160,8 @@ class CONTACTEDIT_OT_paint(bpy.types.Operator):
             self.radius = ui.brush_radius
         if not self.properties.is_property_set("spacing"):
             self.spacing = ui.brush_spacing
+        self.radius = min(max(self.radius, MIN_LENGTH), MAX_RADIUS)
+        self.spacing = min(max(self.spacing, MIN_LENGTH), MAX_SPACING)
         if not interactive(context):
             return self.execute(context)
         obj = context.active_object

@@ -8,7 +8,7 @@ from ...contact_edit.errors import ContactEditError
 from ..modal import ClickTool
 from ..reporting import reports_errors
 from ..store import patches, presets
-from .common import OnePatch, get_object, surface_point, world_ratio
+from .common import OnePatch, edit_object, get_object, surface_point, world_point, world_ratio
 
 
 class CONTACTEDIT_OT_transfer(ClickTool, bpy.types.Operator):
@@ -32,10 +32,11 @@ class CONTACTEDIT_OT_transfer(ClickTool, bpy.types.Operator):
     @reports_errors
     def execute(self, context):
         from ...contact_edit.group import transfer_all
-        src = get_object(context, self.object)
+        src = edit_object(self, context, self.object)
         tgt = get_object(context, self.target, "target")
         if tgt == src:
             raise ContactEditError("Choose another object as the transfer target")
+        start, toward = world_point("start", self.start), world_point("toward", self.toward)
         items = []
         for i in patches.indices(src, self.patches):
             for it in patches.group_of(src, src.contact_edit.patches[i]):
@@ -44,7 +45,7 @@ class CONTACTEDIT_OT_transfer(ClickTool, bpy.types.Operator):
         mesh, tmesh = patches.surface(src), patches.surface(tgt)
         core = [patches.read(src, it, mesh) for it in items]
         k = world_ratio(src, tgt)                 # the same size in the world on a scaled object
-        moved = transfer_all(core, tmesh, surface_point(tgt, self.start), surface_point(tgt, self.toward),
+        moved = transfer_all(core, tmesh, surface_point(tgt, start), surface_point(tgt, toward),
                              mirror=self.mirror, radial_scale=self.radial_scale * k,
                              axis_scale=self.axis_scale * k)
         patches.store_transfer(src, items, tgt, moved)
@@ -63,7 +64,7 @@ class CONTACTEDIT_OT_break_pairing(OnePatch, bpy.types.Operator):
 
     @reports_errors
     def execute(self, context):
-        obj = get_object(context, self.object)
+        obj = edit_object(self, context, self.object)
         item = patches.item_at(obj, self.index)
         if item.paired_object is None:
             raise ContactEditError(f"{item.name} is not paired")
@@ -75,14 +76,14 @@ class CONTACTEDIT_OT_save_preset(bpy.types.Operator):
     """Save patches as a named preset in the library"""
     bl_idname = "contact_edit.save_preset"
     bl_label = "Save Preset"
-    bl_options = {"REGISTER"}
+    bl_options = {"REGISTER", "UNDO"}
     object: StringProperty(name="Object")
     patches: StringProperty(name="Patches", default="all")
     name: StringProperty(name="Name", default="Preset")
 
     @reports_errors
     def execute(self, context):
-        obj = get_object(context, self.object)
+        obj = edit_object(self, context, self.object)
         items = [obj.contact_edit.patches[i] for i in patches.indices(obj, self.patches)]
         presets.save(obj, items, self.name)
         self.report({"INFO"}, f"Saved {len(items)} patch(es) as '{self.name}'")
@@ -120,8 +121,9 @@ class CONTACTEDIT_OT_apply_preset(ClickTool, bpy.types.Operator):
             src_obj = bpy.data.objects.get(data.get("object", ""))
             if src_obj is None:
                 raise ContactEditError(f"The preset's source mesh {data.get('object')!r} is not in this file")
-            core = presets.build(data, mesh, patches.surface(src_obj), surface_point(obj, self.start),
-                                 surface_point(obj, self.toward), mirror=self.mirror,
+            core = presets.build(data, mesh, patches.surface(src_obj),
+                                 surface_point(obj, world_point("start", self.start)),
+                                 surface_point(obj, world_point("toward", self.toward)), mirror=self.mirror,
                                  scale=world_ratio(src_obj, obj))
         presets.apply(obj, data, core)
         self.report({"INFO"}, f"Applied {len(core)} patch(es) from '{self.name}'")

@@ -81,8 +81,18 @@ def _get(item, name, dtype, width=1):
     return out if width == 1 else out.reshape(-1, width)
 
 
+def is_stale(item, mesh):
+    """True when ``item`` was stored on another topology of the mesh (or its
+    stored triangles do not exist on it)."""
+    if item.fingerprint != mesh.fingerprint:
+        return True
+    faces = _get(item, "face", np.int32)
+    return bool(len(faces) and (faces.min() < 0 or faces.max() >= mesh.n_faces))
+
+
 def check_current(obj, item, mesh=None):
-    """Refuse a patch made on an older topology of the object's mesh; returns
+    """Refuse a patch made on an older topology of the object's mesh (the
+    operators re-project such patches first, see :func:`refresh`); returns
     the (current) rest mesh."""
     mesh = mesh or surface(obj)
     if item.fingerprint != mesh.fingerprint:
@@ -91,15 +101,50 @@ def check_current(obj, item, mesh=None):
     return mesh
 
 
+def _damaged(obj, item, what):
+    return ContactEditError(f"Patch '{item.name}' on {obj.name} has damaged stored data ({what}): "
+                            "delete it and paint it again, or undo to before the damage")
+
+
 def read(obj, item, mesh=None):
-    """The stored AEPatch of ``item`` on ``obj`` (fingerprint checked)."""
+    """The stored AEPatch of ``item`` on ``obj`` (fingerprint checked), with
+    its stored per-point flags (``missed``, ``pack_error``).  Damaged stored
+    data (bad JSON, missing keys, indices out of range) is a ContactEditError
+    naming the patch."""
     from ...contact_edit.ae import AEPatch
     from ...contact_edit.axis import Axis
     mesh = check_current(obj, item, mesh)
-    axis = Axis.from_dict(json.loads(item.axis_json), mesh)
-    return AEPatch(mesh, axis, _get(item, "axis_index", np.int32).astype(np.int64),
-                   _get(item, "r", np.float32).astype(float), _get(item, "theta", np.float32).astype(float),
-                   item.name)
+    try:
+        d = json.loads(item.axis_json)
+    except ValueError as e:
+        raise _damaged(obj, item, f"the axis is not valid JSON: {e}") from None
+    if not isinstance(d, dict):
+        raise _damaged(obj, item, f"the axis is a {type(d).__name__}, not a dict")
+    try:
+        axis = Axis.from_dict(d, mesh)
+        patch = AEPatch(mesh, axis, _get(item, "axis_index", np.int32).astype(np.int64),
+                        _get(item, "r", np.float32).astype(float),
+                        _get(item, "theta", np.float32).astype(float), item.name)
+    except ContactEditError as e:
+        raise _damaged(obj, item, str(e)) from None
+    except (KeyError, TypeError, ValueError, IndexError) as e:
+        raise _damaged(obj, item, f"{type(e).__name__}: {e}") from None
+    _set_flags(patch, _get(item, "missed", bool), _get(item, "pack_error", np.float32).astype(float))
+    return patch
+
+
+def _set_flags(patch, missed, pack_error):
+    """Give a core patch its stored per-point flags (only where the core has
+    them: ``missed``/``pack_error`` attributes)."""
+    if hasattr(patch, "missed") and len(missed) == patch.count:
+        patch.missed = np.asarray(missed, bool).copy()
+    if hasattr(patch, "pack_error") and len(pack_error) == patch.count:
+        patch.pack_error = np.asarray(pack_error, float).copy()
+
+
+def missed(item):
+    """Bool (n,): the stored points the pack could not embed."""
+    return _get(item, "missed", bool)
 
 
 def read_group(obj, item, mesh=None):
@@ -135,17 +180,36 @@ def surface_points(obj, item):
 
 
 # ---------------------------------------------------------------- writing
+def _flags_of(patch, n, item):
+    """(missed (n,) bool, pack_error (n,) float32) of a core patch; a core
+    without per-point flags keeps the item's stored ones (same point count:
+    an edit), else zeros."""
+    m = getattr(patch, "missed", None)
+    e = getattr(patch, "pack_error", None)
+    if m is None and len(item.points) == n:
+        m = _get(item, "missed", bool)
+    if e is None and len(item.points) == n:
+        e = _get(item, "pack_error", np.float32).astype(float)
+    m = np.zeros(n, bool) if m is None or len(m) != n else np.asarray(m, bool)
+    e = np.zeros(n) if e is None or len(e) != n else np.nan_to_num(np.asarray(e, float), nan=0.0,
+                                                                    posinf=1e30)
+    return m, e.astype(np.float32)
+
+
 def write(obj, item, patch, pairs=None, points=None):
     """Store ``patch`` (an AEPatch on ``obj``'s rest mesh) into ``item`` with
     its reconstructed surface ``points`` (computed here unless given: callers
     writing several patches reconstruct them all first, so a failure writes
-    nothing); ``pairs``: paired point index per point (-1 none; default none)."""
+    nothing); ``pairs``: paired point index per point (-1 none; default none).
+    The patch's per-point flags (``missed``, ``pack_error``) are stored too."""
     f, b = patch.reconstruct() if points is None else points
     P = patch.mesh.positions(f, b)
     n = patch.count
     pr = np.full(n, -1, np.int32) if pairs is None else np.asarray(pairs, np.int32)
     if len(pr) != n:
         raise ContactEditError(f"{item.name}: {len(pr)} pair indices for {n} points")
+    flags, err = _flags_of(patch, n, item)
+    axis_co = json.dumps(np.round(patch.mesh.positions(*patch.axis_points()), 9).tolist())
     pts = item.points
     if len(pts) != n:
         pts.clear()
@@ -158,7 +222,10 @@ def write(obj, item, patch, pairs=None, points=None):
     pts.foreach_set("face", np.asarray(f, np.int32))
     pts.foreach_set("bary", np.asarray(b, np.float32).ravel())
     pts.foreach_set("pair_index", pr)
+    pts.foreach_set("missed", flags)
+    pts.foreach_set("pack_error", err)
     item.axis_json = json.dumps(patch.axis.to_dict())
+    item.axis_co = axis_co
     item.fingerprint = patch.mesh.fingerprint
     item.model = "AE"
     return P
@@ -224,12 +291,23 @@ def replace_points(obj, item, patch, keep):
     renumber = np.full(len(keep), -1, np.int64)
     renumber[keep] = np.arange(int(keep.sum()))
     partner = _partner(item)
-    write(obj, item, patch, pairs=pairs[keep])
-    if partner is not None:
-        theirs = pair_indices(partner)
-        ok = theirs >= 0
-        theirs[ok] = renumber[np.clip(theirs[ok], 0, len(keep) - 1)]
-        partner.points.foreach_set("pair_index", theirs.astype(np.int32))
+    mine = pairs[keep]
+    if partner is None:
+        write(obj, item, patch, pairs=np.full(len(mine), -1))
+        return
+    theirs = pair_indices(partner)
+    ok = (theirs >= 0) & (theirs < len(keep))
+    theirs = np.where(ok, renumber[np.where(ok, theirs, 0)], -1)
+    mine = np.where((mine >= 0) & (mine < len(theirs)), mine, -1)
+    # a pair holds only when both sides point at each other
+    back = np.full(len(mine), -1, np.int64)
+    sel = np.flatnonzero(mine >= 0)
+    back[sel] = theirs[mine[sel]]
+    mine = np.where(back == np.arange(len(mine)), mine, -1)
+    theirs_ok = np.full(len(theirs), -1, np.int64)
+    theirs_ok[mine[mine >= 0]] = np.flatnonzero(mine >= 0)
+    write(obj, item, patch, pairs=mine)
+    partner.points.foreach_set("pair_index", theirs_ok.astype(np.int32))
 
 
 def _partner(item):
@@ -368,16 +446,4 @@ def store_pairs(hand_obj, obj, pairs, replace=False):
         _link(hand_obj, hi, hpairs, obj, oi, opairs)
 
 
-def reproject(obj, items):
-    """Re-pack stored patches on the object's current mesh from their stored
-    rest positions (closest points); pairings kept.  Returns the count."""
-    from ...contact_edit.ae import AEPatch
-    mesh = surface(obj)
-    staged = []
-    for item in items:
-        f, b = mesh.closest_points(positions(item))
-        p = AEPatch.from_points(mesh, f, b, name=item.name)
-        staged.append((item, p, p.reconstruct()))
-    for item, p, pts in staged:
-        write(obj, item, p, pairs=pair_indices(item), points=pts)
-    return len(staged)
+from .reproject import refresh, reproject  # noqa: E402,F401  (re-projection lives there)

@@ -44,12 +44,34 @@ def load(name):
     try:
         with open(path) as f:
             data = json.load(f)
-        dicts = data["patches"]
-        if not isinstance(dicts, list) or not dicts:
-            raise ValueError("no patches")
-    except (OSError, ValueError, KeyError, TypeError) as e:
-        raise ContactEditError(f"Preset {name!r} cannot be read ({e}): save it again") from None
-    return data
+    except (OSError, ValueError, UnicodeDecodeError) as e:
+        raise ContactEditError(f"Preset {name!r} cannot be read ({type(e).__name__}: {e}): "
+                               "save it again") from None
+    check(data, name)
+    return dict(data, name=name)          # messages name the preset as the library does
+
+
+def check(data, name):
+    """The preset's structure: a dict with a non-empty list of patch dicts,
+    each with a string name (if any) and an RGB colour in [0, 1] (if any)."""
+    def bad(what):
+        return ContactEditError(f"Preset {name!r} is damaged ({what}): save it again")
+    if not isinstance(data, dict):
+        raise bad(f"it holds a {type(data).__name__}, not a dict")
+    dicts = data.get("patches")
+    if not isinstance(dicts, list) or not dicts:
+        raise bad("no list of patches")
+    if not isinstance(data.get("object", ""), str):
+        raise bad("'object' is not a name")
+    for i, d in enumerate(dicts):
+        if not isinstance(d, dict):
+            raise bad(f"patch {i} is a {type(d).__name__}, not a dict")
+        if not isinstance(d.get("name", "Patch"), str):
+            raise bad(f"patch {i}: the name is not a string")
+        c = d.get("color")
+        if c is not None and not (isinstance(c, list) and len(c) == 3 and all(
+                isinstance(x, (int, float)) and not isinstance(x, bool) and 0.0 <= x <= 1.0 for x in c)):
+            raise bad(f"patch {i} ({d.get('name', 'Patch')!r}): the color must be 3 numbers in [0, 1]")
 
 
 def build(data, mesh, source_mesh=None, start=None, toward=None, mirror=False, scale=1.0):
@@ -58,23 +80,32 @@ def build(data, mesh, source_mesh=None, start=None, toward=None, mirror=False, s
     lengths times ``scale`` (the objects' world-scale ratio)."""
     from ...contact_edit.ae import AEPatch
     from ...contact_edit.group import transfer_all
+    name = data.get("name", "?") if isinstance(data, dict) else "?"
+    check(data, name)
     dicts = data["patches"]
-    try:
-        if source_mesh is None:
-            if any(d.get("mesh") != mesh.fingerprint for d in dicts):
-                raise ContactEditError(f"Preset '{data.get('name')}' was saved on another mesh: place it "
-                                       "with two transfer clicks (Transfer)")
-            return [AEPatch.from_dict(d, mesh) for d in dicts]
-        core = [AEPatch.from_dict(d, source_mesh) for d in dicts]
-    except ContactEditError:
-        raise
-    except (KeyError, TypeError, ValueError) as e:
-        raise ContactEditError(f"Preset '{data.get('name')}' is damaged ({type(e).__name__}: {e})") from None
+    if source_mesh is None and any(d.get("mesh") != mesh.fingerprint for d in dicts):
+        raise ContactEditError(f"Preset '{name}' was saved on another mesh: place it "
+                               "with two transfer clicks (Transfer)")
+    core = []
+    for i, d in enumerate(dicts):                  # every patch is built before anything is stored
+        try:
+            core.append(AEPatch.from_dict(d, mesh if source_mesh is None else source_mesh))
+        except ContactEditError as e:
+            raise ContactEditError(f"Preset '{name}', patch {i} ({d.get('name', 'Patch')!r}): {e}") from None
+        except (KeyError, TypeError, ValueError, AttributeError, IndexError) as e:
+            raise ContactEditError(f"Preset '{name}', patch {i} ({d.get('name', 'Patch')!r}) is damaged "
+                                   f"({type(e).__name__}: {e})") from None
+    if source_mesh is None:
+        return core
     return transfer_all(core, mesh, start, toward, mirror=mirror, radial_scale=scale, axis_scale=scale)
 
 
 def apply(obj, data, core):
-    """Store the built patches on ``obj`` (after everything was built)."""
+    """Store the built patches on ``obj`` (after everything was built and
+    reconstructed; the operator's snapshot undoes a failure in between)."""
+    if len(core) != len(data["patches"]):
+        raise ContactEditError(f"Preset '{data.get('name', '?')}': {len(core)} patches built for "
+                               f"{len(data['patches'])} saved")
     points = [p.reconstruct() for p in core]
     items = []
     for d, p, pts in zip(data["patches"], core, points):

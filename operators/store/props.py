@@ -29,6 +29,8 @@ class ContactEditPoint(bpy.types.PropertyGroup):
     face: IntProperty(default=-1, description="Rest-mesh triangle of the point (-1: not stored yet)")
     bary: FloatVectorProperty(size=3, description="Barycentric coordinates in that triangle")
     pair_index: IntProperty(default=-1)
+    missed: BoolProperty(default=False, description="The pack could not embed this point")
+    pack_error: FloatProperty(default=0.0, description="Reconstruction error of the pack (in h)")
 
 
 class ContactEditPatch(bpy.types.PropertyGroup):
@@ -36,6 +38,7 @@ class ContactEditPatch(bpy.types.PropertyGroup):
     model: StringProperty(default="AE")
     axis_json: StringProperty(description="The patch axis (JSON)")
     fingerprint: StringProperty(description="Topology of the mesh the patch was made on")
+    axis_co: StringProperty(description="Object-space rest positions of the axis points (JSON)")
     points: CollectionProperty(type=ContactEditPoint)
     color: FloatVectorProperty(name="Color", subtype="COLOR", size=3, min=0.0, max=1.0,
                                default=(0.95, 0.25, 0.2))

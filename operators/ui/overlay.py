@@ -10,6 +10,7 @@ import numpy as np
 from ..store import patches
 
 PAINT_TOOL = "contact_edit.paint_tool"
+MISSED_COLOR = (1.0, 0.55, 0.0, 1.0)     # points the pack could not embed (the panel counts them)
 _handles = {}
 _shaders = {}
 _axis_cache = {}
@@ -65,7 +66,8 @@ def active_tool(context):
 
 def overlay_geometry(context):
     """What the overlay draws, as plain arrays (testable without a GPU):
-    [(kind, world points (n,3), rgba)] with kind in points/lines/strip/handle."""
+    [(kind, world points (n,3), rgba)] with kind in points/lines/strip/handle/
+    missed (the points a pack could not embed, drawn larger in MISSED_COLOR)."""
     from ..bridge.surfaces import PosedSurface
     out, posed = [], {}
 
@@ -88,6 +90,9 @@ def overlay_geometry(context):
             col = (*item.color, 1.0)
             P = S.world(*patches.surface_points(obj, item))
             out.append(("points", P, col))
+            flagged = patches.missed(item)
+            if flagged.any():
+                out.append(("missed", P[flagged], MISSED_COLOR))
             A = S.world(*axis_surface_points(obj, item))
             if len(A):
                 active = i == data.active_index and obj == context.active_object
@@ -150,9 +155,9 @@ def _draw():
     region = ctx.region
     for kind, P, col in geo:
         P = np.ascontiguousarray(P, np.float32)
-        if kind in ("points", "handle"):
+        if kind in ("points", "handle", "missed"):
             sh = _shader("UNIFORM_COLOR")
-            gpu.state.point_size_set(9.0 if kind == "handle" else 4.0)
+            gpu.state.point_size_set({"handle": 9.0, "missed": 7.0}.get(kind, 4.0))
             batch = batch_for_shader(sh, "POINTS", {"pos": P})
         else:
             sh = _shader("POLYLINE_UNIFORM_COLOR")

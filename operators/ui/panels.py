@@ -24,9 +24,10 @@ class ContactEditUISettings(bpy.types.PropertyGroup):
                              description="Size of the rotate/bend disks relative to the patch: a larger "
                                          "disk rotates finer")
     show_disks: BoolProperty(name="Disks", default=True, description="Show rotate and bend disks")
-    brush_radius: FloatProperty(name="Radius", default=0.004, min=1e-5, soft_max=0.05, subtype="DISTANCE",
+    brush_radius: FloatProperty(name="Radius", default=0.004, min=1e-5, max=10.0, soft_max=0.05, subtype="DISTANCE",
                                 description="Paint Contact brush: half width of the painted band")
-    brush_spacing: FloatProperty(name="Spacing", default=0.0008, min=1e-5, soft_max=0.01, subtype="DISTANCE",
+    brush_spacing: FloatProperty(name="Spacing", default=0.0008, min=1e-5, max=1.0, soft_max=0.01,
+                                 subtype="DISTANCE",
                                  description="Paint Contact brush: distance between painted points")
     mirror: BoolProperty(name="Mirror", default=True, description="Mirror transferred patches (hand <-> object)")
 
@@ -47,6 +48,16 @@ def brush_settings(layout, ui):
     col.use_property_decorate = False
     col.prop(ui, "brush_radius")
     col.prop(ui, "brush_spacing")
+
+
+def patch_quality(item):
+    """[(text, icon)] the active patch's box shows about its pack: how many
+    stored points could not be embedded (they are drawn in the overlay's
+    warning colour)."""
+    n = int(patches.missed(item).sum()) if len(item.points) else 0
+    if not n:
+        return []
+    return [(f"{n} point{'s' if n != 1 else ''} could not be embedded", "ERROR")]
 
 
 class CONTACTEDIT_PT_main(bpy.types.Panel):
@@ -107,6 +118,8 @@ class CONTACTEDIT_PT_main(bpy.types.Panel):
     def _active(self, layout, obj, item):
         box = layout.box()
         box.label(text=f"{item.name}: {len(item.points)} points", icon="MESH_DATA")
+        for text, icon in patch_quality(item):
+            box.label(text=text, icon=icon)
         try:
             stale = item.fingerprint != patches.surface(obj).fingerprint
         except Exception as e:                 # never raise in draw()

@@ -16,6 +16,7 @@ ROOT = pathlib.Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
 from contact_edit_ext import register, unregister                      # noqa: E402
+from contact_edit_ext.contact_edit import ContactEditError             # noqa: E402
 from contact_edit_ext.operators.store import patches                   # noqa: E402
 from contact_edit_ext.operators.modal import ClickState, DragState, StrokeState  # noqa: E402
 
@@ -140,7 +141,7 @@ def test_axis_drag_rotate_bend(scene):
         t0 = json.loads(item.axis_json)["turning"][0]
         assert ops.bend(object=hand.name, axis_point=1, angle=0.3) == {"FINISHED"}
         assert json.loads(stored(hand)[0].axis_json)["turning"][0] == pytest.approx(t0 + 0.3, abs=1e-6)
-    with pytest.raises(RuntimeError, match="cannot bend"):
+    with pytest.raises(RuntimeError, match="cannot bend|intermediate axis point"):
         ops.bend(object=hand.name, axis_point=10 ** 4, angle=0.3)
 
 
@@ -245,7 +246,7 @@ def test_stored_patches_survive_save_and_reload(scene, tmp_path):
     assert rep["contact_distance"]["mean"] < 0.01
 
 
-def test_topology_change_asks_for_reproject():
+def test_topology_change_is_reprojected():
     bpy.ops.wm.read_factory_settings(use_empty=True)
     bpy.ops.mesh.primitive_ico_sphere_add(subdivisions=4, radius=0.05)
     ball = bpy.context.active_object
@@ -261,8 +262,8 @@ def test_topology_change_asks_for_reproject():
     bmesh.ops.subdivide_edges(bm, edges=bm.edges[:], cuts=1, use_grid_fill=True)
     bm.to_mesh(ball.data)
     bm.free()
-    with pytest.raises(RuntimeError, match="Re-project"):
-        ops.rotate(object=ball.name, angle=0.2)
+    with pytest.raises(ContactEditError, match="Re-project"):     # reading alone refuses
+        patches.read(ball, ball.contact_edit.patches[0])
     assert ops.reproject(object=ball.name) == {"FINISHED"}
     item, p = stored(ball)
     assert item.fingerprint == patches.surface(ball).fingerprint
@@ -386,5 +387,8 @@ def test_a_stale_patch_is_drawn_at_its_stored_positions():
     assert item.fingerprint != mesh.fingerprint
     drawn = mesh.positions(*patches.surface_points(ball, item))
     assert np.linalg.norm(drawn - P0, axis=1).max() < 0.002                 # on the new mesh, where it was
-    with pytest.raises(RuntimeError, match="Re-project"):
-        ops.paint(object=ball.name, stroke=[{"name": "", "co": tuple(P[0])}], mode="ADD")
+    with pytest.raises(ContactEditError, match="Re-project"):     # reading refuses; the operators
+        patches.read(ball, item)                                  # re-project first (test_atomic_edits)
+    n = len(item.points)
+    assert ops.paint(object=ball.name, stroke=[{"name": "", "co": tuple(P[0])}], mode="ADD") == {"FINISHED"}
+    assert item.fingerprint == mesh.fingerprint and len(item.points) > n

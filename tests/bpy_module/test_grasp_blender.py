@@ -396,3 +396,28 @@ def test_rigid_parts_wrapper_follows_the_parts_and_solves():
     patches.store_pairs(wrapper, cube, [pair])
     bridge.set_pose(arm, rig, rig.rest_theta)
     assert bpy.ops.contact_edit.solve_grasp(armature="Gripper", hand=wrapper.name) == {"FINISHED"}
+
+
+def test_an_inverted_limit_rotation_names_the_bone_and_the_axis():
+    """Blender would silently freeze a DOF whose Limit Rotation has min > max."""
+    arm, hand = open_default()
+    pb, c = next((pb, c) for pb in arm.pose.bones for c in pb.constraints if c.type == "LIMIT_ROTATION"
+                 and c.use_limit_x)
+    c.min_x, c.max_x = 0.5, -0.5
+    if c.min_x <= c.max_x:                  # (a Blender that re-orders the limits itself)
+        pytest.skip("this Blender swaps inverted limits")
+    with pytest.raises(ContactEditError, match=rf"Bone {pb.name}, X axis: the Limit Rotation constraint "
+                                               r"'.*' is inverted \(min 28.65° > max -28.65°\)"):
+        bridge.rig_from_blender(arm, hand)
+    c.min_x, c.max_x = -0.5, 0.5
+    pb["contact_edit_limits"] = [0, 0, 0.3, -0.3, 0, 0]
+    with pytest.raises(ContactEditError, match=rf"Bone {pb.name}, Y axis: the contact_edit_limits is inverted"):
+        bridge.rig_from_blender(arm, hand)
+    pb["contact_edit_limits"] = [0, 1]
+    with pytest.raises(ContactEditError, match="must be 6 numbers"):
+        bridge.rig_from_blender(arm, hand)
+    del pb["contact_edit_limits"]
+    assert bridge.rig_from_blender(arm, hand).n_dofs == 26
+    c.min_x, c.max_x = 0.5, -0.5
+    with pytest.raises(RuntimeError, match=rf"Bone {pb.name}, X axis: the Limit Rotation"):
+        bpy.ops.contact_edit.solve_grasp(armature=arm.name, hand=hand.name)
