@@ -69,18 +69,27 @@ class DragState:
         self._axis0 = core.axis
         self.moved = False
 
-    def direction_at(self, face):
-        """a_1's direction re-expressed at rest-mesh ``face``."""
+    def direction_at(self, face, bary=None):
+        """a_1's direction re-expressed at rest-mesh ``face``, without its
+        component along the smooth (vertex-interpolated) normal at ``bary``:
+        a direction with a normal component would be projected differently
+        into the two faces of an edge, so a point a hair off an edge would
+        turn the patch noticeably on a coarse mesh."""
         ax = self.current.axis
         d = np.asarray(ax.start_dir, float)
-        if self.posed is None:
+        if self.posed is not None:
+            d = self.posed.rest_direction(face, self.posed.pose_direction(ax.start_face, d))
+        if bary is None:
             return d
-        return self.posed.rest_direction(face, self.posed.pose_direction(ax.start_face, d))
+        mesh = self.current.mesh
+        n = mesh.normals(np.array([face]), np.asarray(bary, float)[None])[0]
+        t = d - (d @ n) * n
+        return t if np.linalg.norm(t) > 1e-6 * np.linalg.norm(d) else d
 
     def move(self, face, bary):
         face, bary = int(face), np.asarray(bary, float)
         try:
-            self.current.place(face, bary, self.direction_at(face))
+            self.current.place(face, bary, self.direction_at(face, bary))
         except ContactEditError:                   # the direction is along the normal there
             self.current.translate(face, bary)
         self.moved = True

@@ -214,10 +214,16 @@ def test_a_group_drags_as_one_and_lands_where_its_preview_was(posed):
     n = sum(len(it.points) for it in members)
     ps = PosedSurface(hand)
     dst = posed_stroke("index.03", [0.45])[0]
-    state = DragState(core, ps)
-    f, b = ps.closest([dst])
-    preview = ps.world(*state.move(f[0], b[0]))
+    dst32 = np.array(dst, np.float32).astype(float)       # what the operator's location property holds
+    f, b = ps.closest([dst32])
+    preview = ps.world(*DragState(core, ps).move(f[0], b[0]))
     assert len(preview) == n                              # every member in the preview, not only the lead
+    # this point lies on an edge: the float64 point is found in the other face of the edge; the patch
+    # must not turn (a direction with a normal component once made it jump by 2.1 mm here)
+    f64, b64 = ps.closest([dst])
+    assert f64[0] != f[0]
+    other = ps.world(*DragState(patches.read_group(hand, hand.contact_edit.patches[0])[1], ps).move(f64[0], b64[0]))
+    assert np.linalg.norm(other - preview, axis=1).max() < 5e-5
     assert bpy.ops.contact_edit.drag(object=hand.name, location=tuple(dst)) == {"FINISHED"}
     stored = np.vstack([posed_points(hand, it) for it in hand.contact_edit.patches])
     assert np.linalg.norm(stored - preview, axis=1).max() < 1e-5     # no jump after the preview
