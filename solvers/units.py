@@ -1,0 +1,210 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Linear blend skinning over *deform units* driven by control DOFs: the
+forward model of production rigs (Rigify and other constraint-driven rigs).
+
+A deform unit is a deforming bone, or one joint of a B-Bone (a B-Bone with s
+segments has s + 1 joints; Blender blends the two joints around a vertex's
+position along the rest bone).  A skin point is
+``P = sum_u W_u (L_u X + t_u)`` with rest-only weights ``W`` (n, U) and the
+world-space unit matrices ``K_u = [L_u | t_u]`` (U, 4, 4), which a *pose
+model* gives as a function of the control DOFs theta:
+
+* ``model.matrices(theta)`` -> K (U, 4, 4);
+* ``model.derivatives(theta)`` -> dK/dtheta (D, U, 4, 4).
+
+The model can be numpy kinematics or Blender measured through the depsgraph
+(``operators.bridge.controls``); this module does not care.  :class:`UnitRig`
+offers what the grasp solver uses of :class:`~.rig.Rig` (``binding``,
+``skin``, ``skin_vjp``, ``jacobians`` ...).  World space, scene units;
+theta holds radians for rotations and scene units for locations.
+"""
+import numpy as np
+
+from ..contact_edit.errors import ContactEditError
+from .rig import Binding
+
+
+def joint_weights(y_over_length, segments):
+    """Blender's B-Bone joint blend for vertices at relative position
+    ``y / bone length`` along the rest bone (its 'Straight' mapping): index
+    of the first joint (n,) and the weight of the next one (n,)."""
+    pre = np.asarray(y_over_length, float) * segments
+    k = np.clip(np.floor(pre).astype(np.int64), 0, segments - 1)
+    return k, np.clip(pre - k, 0.0, 1.0)
+
+
+class UnitRig:
+    """An LBS skin over deform units posed by control DOFs.
+
+    Parameters: ``names`` control bone names, ``dofs`` (list of
+    :class:`~.rig.Dof`, ``bone`` indexing ``names``), ``lower``/``upper``/
+    ``rest_theta`` (D,), ``model`` (see the module docstring), rest skin
+    ``X``/``N`` (V, 3) world space, ``weights`` (V, U) per unit (rows summing
+    to 1; use :func:`normalize_weights`), ``faces`` (m, 3) of the skin.
+    """
+
+    def __init__(self, names, dofs, lower, upper, rest_theta, model, X, N, weights, faces=None,
+                 unit_names=None, loc0=None, rot0=None):
+        self.names = list(names)
+        B = len(self.names)
+        self.loc0 = np.zeros((B, 3)) if loc0 is None else np.asarray(loc0, float).copy()
+        self.rot0 = np.zeros((B, 3)) if rot0 is None else np.asarray(rot0, float).copy()
+        self.scale0 = np.ones((B, 3))
+        self.dofs = list(dofs)
+        self.D = len(self.dofs)
+        self.lower = np.asarray(lower, float).copy()
+        self.upper = np.asarray(upper, float).copy()
+        self.rest_theta = np.asarray(rest_theta, float).copy()
+        for a, what in ((self.lower, "lower bounds"), (self.upper, "upper bounds"),
+                        (self.rest_theta, "rest pose")):
+            if a.shape != (self.D,):
+                raise ContactEditError(f"The {what} need one value per DOF ({self.D}), got {a.shape}")
+        self.model = model
+        self.X = np.asarray(X, float)
+        self.N = np.asarray(N, float)
+        self.W = np.asarray(weights, float)
+        if self.W.shape[0] != len(self.X):
+            raise ContactEditError("Skin weights must have one row per vertex")
+        self.unit_names = list(unit_names) if unit_names is not None else None
+        self.faces = None if faces is None else np.asarray(faces, np.int64)
+
+    # ------------------------------------------------------------ basics
+    @property
+    def n_dofs(self):
+        return self.D
+
+    def dof_names(self):
+        return [d.name for d in self.dofs]
+
+    def check_theta(self, theta):
+        theta = np.asarray(theta, float).reshape(-1)
+        if theta.shape != (self.D,):
+            raise ContactEditError(f"Pose vector has {theta.size} values, the rig has {self.D} DOFs")
+        if not np.isfinite(theta).all():
+            raise ContactEditError("Pose vector contains NaN or infinite values")
+        return theta
+
+    def channels(self, theta):
+        """(loc, rot, scale) channels (B, 3) of the control bones for theta."""
+        loc, rot = self.loc0.copy(), self.rot0.copy()
+        for d, v in zip(self.dofs, self.check_theta(theta)):
+            (loc if d.kind == "loc" else rot)[d.bone, d.axis] = v
+        return loc, rot, self.scale0
+
+    def dof_index(self, bone_names):
+        """Indices of the DOFs of the named control bones (for locking)."""
+        want = set(bone_names)
+        missing = want - set(self.names)
+        if missing:
+            raise ContactEditError(f"The rig has no control bone named {sorted(missing)[0]!r}")
+        return np.array([k for k, d in enumerate(self.dofs) if self.names[d.bone] in want], np.int64)
+
+    def bounding_size(self):
+        return float(np.linalg.norm(self.X.max(axis=0) - self.X.min(axis=0)))
+
+    def dominant_bone(self):
+        """Index of the unit with the largest weight, per skin vertex."""
+        return np.argmax(self.W, axis=1)
+
+    # ------------------------------------------------------------ binding
+    def binding(self, faces, bary):
+        """:class:`~.rig.Binding` of rest-mesh surface points (exact for
+        positions: the skin is linear in the weights)."""
+        if self.faces is None:
+            raise ContactEditError("This rig has no skin faces; bind points by vertex instead")
+        faces = np.asarray(faces, np.int64)
+        bary = np.asarray(bary, float)
+        if len(faces) and (faces.min() < 0 or faces.max() >= len(self.faces)):
+            raise ContactEditError("A contact point refers to a face the hand mesh does not have")
+        idx = self.faces[faces]
+        return Binding(np.einsum("nc,ncd->nd", bary, self.X[idx]),
+                       np.einsum("nc,ncd->nd", bary, self.N[idx]),
+                       np.einsum("nc,ncb->nb", bary, self.W[idx]))
+
+    def vertex_binding(self, vertices=None):
+        v = slice(None) if vertices is None else np.asarray(vertices, np.int64)
+        return Binding(self.X[v], self.N[v], self.W[v])
+
+    # ------------------------------------------------------------ skinning
+    @staticmethod
+    def _apply(bnd, K):
+        """Posed positions P and unnormalized normals M of a binding."""
+        if bnd.dense:
+            Ls = K[:, :3, :3].transpose(0, 2, 1).reshape(-1, 3)
+            return bnd.WX @ Ls + bnd.W @ K[:, :3, 3], bnd.WN @ Ls
+        YR = np.empty_like(bnd.XNe)
+        T = np.zeros((6, 6))
+        for b, s0, s1 in zip(bnd.present, bnd.starts, bnd.ends):
+            LT = K[b, :3, :3].T
+            T[:3, :3] = LT
+            T[3:, 3:] = LT
+            np.matmul(bnd.XNe[s0:s1], T, out=YR[s0:s1])
+            YR[s0:s1, :3] += K[b, :3, 3]
+        PM = bnd.S @ YR
+        return PM[:, :3], PM[:, 3:]
+
+    def skin(self, theta, binding=None):
+        """Posed world positions and unit normals of bound points (default:
+        all skin vertices)."""
+        if binding is None:
+            binding = self.vertex_binding()
+        P, M = self._apply(binding, self.model.matrices(self.check_theta(theta)))
+        return P, M / np.linalg.norm(M, axis=1, keepdims=True)
+
+    def pose(self, theta):
+        return self.skin(theta)
+
+    def points(self, theta, faces, bary):
+        return self.skin(theta, self.binding(faces, bary))
+
+    def _dense(self, bnd):
+        if not bnd.dense:
+            raise ContactEditError("Too many contact points for this rig's units: "
+                                   f"{len(bnd)} points x {bnd.W.shape[1]} units")
+
+    def skin_vjp(self, theta, bnd, loss_grad):
+        """Value and gradient dL/dtheta (D,) of a loss of the posed points;
+        ``loss_grad(P, U) -> (value, dL/dP, dL/dU)``."""
+        self._dense(bnd)
+        theta = self.check_theta(theta)
+        K = self.model.matrices(theta)
+        dK = self.model.derivatives(theta)
+        P, M = self._apply(bnd, K)
+        nrm = np.linalg.norm(M, axis=1)
+        U = M / nrm[:, None]
+        value, gP, gU = loss_grad(P, U)
+        gM = (gU - U * (U * gU).sum(axis=1, keepdims=True)) / nrm[:, None]
+        Un = bnd.W.shape[1]
+        A = (gP.T @ bnd.WX + gM.T @ bnd.WN).reshape(3, Un, 3).transpose(1, 0, 2)   # (U,3,3)
+        q = bnd.W.T @ gP                                                           # (U,3)
+        g = np.einsum("kuij,uij->k", dK[:, :, :3, :3], A) + np.einsum("kui,ui->k", dK[:, :, :3, 3], q)
+        return value, g
+
+    def jacobians(self, theta, bnd):
+        """P, unit normals U (n, 3) and their Jacobians JP, JU (n, D, 3)."""
+        self._dense(bnd)
+        theta = self.check_theta(theta)
+        K = self.model.matrices(theta)
+        dK = self.model.derivatives(theta)
+        P, M = self._apply(bnd, K)
+        D, Un = dK.shape[0], dK.shape[1]
+        dLs = dK[:, :, :3, :3].transpose(1, 3, 0, 2).reshape(3 * Un, 3 * D)    # [(u,j), (k,i)]
+        JP = (bnd.WX @ dLs).reshape(-1, D, 3) + np.einsum("nu,kui->nki", bnd.W, dK[:, :, :3, 3])
+        JM = (bnd.WN @ dLs).reshape(-1, D, 3)
+        nrm = np.linalg.norm(M, axis=1)
+        U = M / nrm[:, None]
+        JU = (JM - U[:, None, :] * (JM * U[:, None, :]).sum(axis=2)[:, :, None]) / nrm[:, None, None]
+        return P, U, JP, JU
+
+
+def normalize_weights(W, min_total=1e-4):
+    """Blender's armature normalization: rows divided by their total; a
+    vertex whose total is below ``min_total`` is refused (Blender leaves it
+    undeformed, which the contact solver cannot move)."""
+    W = np.asarray(W, float)
+    s = W.sum(axis=1)
+    bad = np.flatnonzero(s <= min_total)
+    if len(bad):
+        raise ContactEditError(f"{len(bad)} skin vertices (first: {int(bad[0])}) have no weights on "
+                               "a deforming bone: assign them to a deform bone's vertex group")
+    return W / s[:, None]
