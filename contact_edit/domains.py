@@ -83,7 +83,9 @@ class _MeshDomain(_Domain):
 
     def coords(self, origin, ref, radius):
         """(candidate surface points (faces, bary), their vertex ids, coords
-        (n, 2), geodesic distance (n,)) of every vertex within ``radius``."""
+        (n, 2), geodesic distance (n,), sound (n,) bool) of every vertex
+        within ``radius``.  ``sound``: the vertex belongs to a face of the
+        origin's unfolded chart (:func:`_unfolded`)."""
         mesh = self.s
         f_, b_, d_ = self._src(origin, ref)
         v = int(mesh.nearest_vertices(f_, b_)[0])
@@ -92,17 +94,33 @@ class _MeshDomain(_Domain):
         cf, cb = local.vertex_points()
         r, th = _vhm_guess(mesh, local, v, f_, b_, d_, cf, cb)
         dist = local.distance(v)[local.local_vertex[verts]]
-        return (cf, cb), verts, np.column_stack([r * np.cos(th), r * np.sin(th)]), dist
+        C = np.column_stack([r * np.cos(th), r * np.sin(th)])
+        return (cf, cb), verts, C, dist, _unfolded(local.F, C, dist, int(local.local_vertex[v]), self.h)
+
+    def reach(self, rmax):
+        """Radius of the chart a patch reaching ``rmax`` is reconstructed on."""
+        return 1.5 * rmax + 4 * self.h
 
     def log(self, origin, ref, points):
         """(r, theta) of surface points (faces, bary) from origin (VHM, the
-        same map the reconstruction searches)."""
+        same map the reconstruction searches: the chart of radius
+        ``reach(max r)``, found by iterating on max r, so that a packed patch
+        is reconstructed on the very logmap it was packed with)."""
         faces, bary = points
         f_, b_, d_ = self._src(origin, ref)
         v = int(self.s.nearest_vertices(f_, b_)[0])
         far = float(np.linalg.norm(self.s.positions(faces, bary) - self.xyz(origin), axis=1).max(initial=0.0))
-        local = self._local(v, 2.0 * far + 4 * self.h)
-        if not local.contains_faces(faces).all():
+        radius, key = self.reach(far), None
+        for _ in range(4):
+            local = self._local(v, radius + 3 * self.h)
+            if not local.contains_faces(faces).all():
+                radius *= 1.5
+                continue
+            r, th = _vhm_guess(self.s, local, v, f_, b_, d_, faces, bary)
+            key, radius = round((radius + 3 * self.h) / self.h), self.reach(float(r.max(initial=0.0)))
+            if round((radius + 3 * self.h) / self.h) == key:
+                return r, th
+        if key is None:
             local = LocalSurface(self.s, np.concatenate([[v], self.s.nearest_vertices(faces, bary)]),
                                  4 * self.h)
         return _vhm_guess(self.s, local, v, f_, b_, d_, faces, bary)
@@ -151,6 +169,10 @@ class _CloudDomain(_Domain):
     def xyz(self, p):
         return self.s.P[p]
 
+    def reach(self, rmax):
+        """Radius of the sub-cloud a patch reaching ``rmax`` is reconstructed on."""
+        return 1.5 * rmax + 4 * self.h
+
     def _frame(self, p, radius=None):
         idx, solver = self.s.local(p, radius or 12 * self.h)
         lp = int(np.searchsorted(idx, p))
@@ -174,12 +196,12 @@ class _CloudDomain(_Domain):
         c, s = np.cos(-a), np.sin(-a)
         C = np.column_stack([c * L[:, 0] - s * L[:, 1], s * L[:, 0] + c * L[:, 1]])
         dist = solver.compute_distance(lp)
-        return idx, idx, C, dist
+        return idx, idx, C, dist, _consistent(C, dist, self.h)
 
     def log(self, origin, ref, points):
         (idx,) = points
         far = float(np.linalg.norm(self.s.P[idx] - self.s.P[origin], axis=1).max(initial=0.0))
-        cand, _, C, _ = self.coords(origin, ref, 2 * far + 4 * self.h)
+        cand, _, C, _, _ = self.coords(origin, ref, 2 * far + 4 * self.h)
         pos = np.searchsorted(cand, idx)
         if (pos >= len(cand)).any() or (cand[np.minimum(pos, len(cand) - 1)] != idx).any():
             raise ContactEditError("Internal: contact point outside the origin's neighbourhood")
@@ -212,6 +234,48 @@ class _CloudDomain(_Domain):
 
     def output(self, idx):
         return np.asarray(idx, np.int64)
+
+
+def _consistent(C, dist, h):
+    """Chart points whose |log| agrees with the geodesic distance (within
+    15 % + 3 h; the logmap breaks down where it does not)."""
+    return np.abs(np.hypot(C[:, 0], C[:, 1]) - dist) <= 0.15 * dist + 3 * h
+
+
+def _unfolded(F, C, dist, v0, h):
+    """Vertices of the origin's unfolded chart (the candidates of the SPE
+    search, Eq. 4.1, on a mesh).
+
+    A face is sound where the chart keeps its orientation (its image
+    triangle in logmap coordinates turns counter-clockwise, like the surface
+    about its outward normal) and its corners are :func:`_consistent`.  The
+    chart is the edge-connected set of sound faces around the origin vertex
+    ``v0`` (local index); past a fold (the logmap wrapping around a rim or a
+    hole, Fig. 4.8) vertices map onto coordinates already taken near the
+    origin, so they are no candidates."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    ok_v = _consistent(C, dist, h)
+    T = C[F]
+    area = np.cross(T[:, 1] - T[:, 0], T[:, 2] - T[:, 0])
+    good = np.flatnonzero((area > 0) & ok_v[F].all(axis=1))
+    seed = good[(F[good] == v0).any(axis=1)]
+    if not len(seed):
+        return ok_v
+    # faces sharing an edge are connected
+    e = np.sort(np.concatenate([F[good][:, [0, 1]], F[good][:, [1, 2]], F[good][:, [2, 0]]]), axis=1)
+    fi = np.tile(np.arange(len(good)), 3)
+    _, inv = np.unique(e[:, 0] * (len(C) + 1) + e[:, 1], return_inverse=True)
+    order = np.argsort(inv, kind="stable")
+    same = inv[order][1:] == inv[order][:-1]
+    a, b = fi[order][:-1][same], fi[order][1:][same]
+    n = len(good)
+    _, lab = connected_components(coo_matrix((np.ones(len(a)), (a, b)), shape=(n, n)), directed=False)
+    pos = np.searchsorted(good, seed)
+    keep = good[np.isin(lab, np.unique(lab[pos]))]
+    out = np.zeros(len(C), bool)
+    out[F[keep].reshape(-1)] = True
+    return out
 
 
 def _domain(surface):

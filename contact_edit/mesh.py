@@ -12,6 +12,7 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
+from . import args
 from .errors import ContactEditError
 from .validation import as_arrays, check_mesh
 
@@ -256,15 +257,16 @@ class SurfaceMesh:
 
     # ------------------------------------------------------------ surface points
     def check_points(self, faces, bary):
-        """Validate surface points; return (faces int64 (k,), bary float64 (k,3))."""
-        faces = np.atleast_1d(np.asarray(faces)).astype(np.int64)
+        """Validate surface points; return (faces int64 (k,), bary float64 (k,3)).
+
+        Face indices must be integral (0.7 is refused, not truncated), not
+        bools, in 0..n_faces-1 (-1 is refused, not wrapped): args.indices."""
+        faces = args.indices("Surface point faces", np.atleast_1d(faces), self.n_faces,
+                             f"mesh faces (the mesh has {self.n_faces})").reshape(-1)
         bary = np.atleast_2d(np.asarray(bary, dtype=np.float64))
         if bary.shape != (len(faces), 3):
             raise ContactEditError(
                 f"Barycentric coordinates must have shape ({len(faces)}, 3), got {bary.shape}")
-        if len(faces) and (faces.min() < 0 or faces.max() >= self.n_faces):
-            bad = faces[(faces < 0) | (faces >= self.n_faces)][0]
-            raise ContactEditError(f"Surface point on face {bad}, but the mesh has {self.n_faces} faces")
         if not np.isfinite(bary).all():
             raise ContactEditError("Barycentric coordinates contain NaN or inf")
         if len(bary) and (bary.min() < -1e-6 or np.abs(bary.sum(axis=1) - 1).max() > 1e-6):

@@ -111,9 +111,12 @@ class SPEPatch(ContactModel):
         receives the match distances and the reliable radius."""
         d = self._d
         rmax = float(self.r.max(initial=0.0))
-        cand, ids, C, dist = d.coords(self.origin, self.ref_dir, 1.5 * rmax + 4 * d.h)
+        cand, ids, C, dist, sound = d.coords(self.origin, self.ref_dir, d.reach(rmax))
         q = np.column_stack([self.r * np.cos(self.theta), self.r * np.sin(self.theta)])
-        gap, j = cKDTree(C).query(q)
+        # the search runs over the sound candidates only (the unfolded chart)
+        good = np.flatnonzero(sound) if sound.any() else np.arange(len(C))
+        gap, j = cKDTree(C[good]).query(q)
+        j = good[j]
         # reliable radius: where |log| stops agreeing with the geodesic distance
         rl = np.hypot(C[:, 0], C[:, 1])
         bad = np.abs(rl - dist) > 0.15 * dist + 3 * d.h

@@ -113,8 +113,16 @@ def test_fingerprint_and_bad_points():
     m2 = SurfaceMesh(TET_V * 2, TET_F)
     assert m.fingerprint == m2.fingerprint           # topology, not positions
     assert m.fingerprint != SurfaceMesh(TET_V, TET_F[:, [0, 2, 1]]).fingerprint
-    with pytest.raises(ContactEditError, match="face 9"):
+    with pytest.raises(ContactEditError, match=r"faces must be indices of mesh faces \(the mesh has 4\) in 0..3, got 9"):
         m.check_points([9], [[1, 0, 0]])
+    # no truncating (0.7 -> 0), no bools, no wrapping (-1 -> last face)
+    for faces, msg in (([0.7], "integer indices"), ([True], "integer indices"), ([-1], "got -1"),
+                       (np.array([[0.5]]), "integer indices"), (["0"], "integer indices")):
+        with pytest.raises(ContactEditError, match=msg):
+            m.check_points(faces, [[1, 0, 0]])
+    f, b = m.check_points([2.0, np.int32(1)], [[1, 0, 0], [0, 1, 0]])     # integral floats are fine
+    assert f.dtype == np.int64 and f.tolist() == [2, 1]
+    assert m.check_points(3, [1, 0, 0])[0].tolist() == [3]                  # one point, scalar face
     with pytest.raises(ContactEditError, match="sum to 1"):
         m.check_points([0], [[0.5, 0.9, 0]])
     with pytest.raises(ContactEditError, match="NaN"):

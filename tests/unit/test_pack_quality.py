@@ -99,3 +99,42 @@ def test_vertex_charts_round_trip_vectorised(genus4):
     assert np.abs((back - alpha + np.pi) % (2 * np.pi) - np.pi).max() <= 1e-9
     pf, pb, pd = tangent.project_direction(m, cf, cb, cd)
     assert np.abs(np.einsum("ij,ij->i", pd, cd) - 1).max() <= 1e-9
+
+
+def test_spe_search_skips_the_folded_chart(genus4, packs):
+    """SPE reconstruction searches the origin's unfolded chart only: on
+    genus4, vertices past a fold (the logmap wrapping round the plate's rim)
+    map onto coordinates near the origin and used to capture points up to
+    20 h away (4.3 % of these packs' points flagged before, 0.6 % now)."""
+    m = genus4
+    flags = []
+    for f, b, _ in packs:
+        s = SPEPatch.from_points(m, f, b)
+        rf, rb = s.reconstruct()
+        assert np.array_equal(s.missed, s.pack_error > MISS_H)
+        d = s._d
+        _, ids, C, dist, sound = d.coords(s.origin, s.ref_dir, d.reach(s.r.max()))
+        chosen = np.searchsorted(ids, m.F[rf, np.argmax(rb, axis=1)])
+        assert sound[chosen].all()                 # every reconstructed vertex is in the chart
+        assert 0.2 < sound.mean() < 1.0            # the chart does exclude the fold here
+        flags.append(s.missed)
+    assert np.concatenate(flags).mean() <= 0.01
+
+
+def test_unfolded_chart_drops_vertices_past_a_fold():
+    """A strip whose chart folds back at x = 1 (x -> 2 - x): the faces past
+    the fold turn clockwise in the chart; their vertices are no candidates,
+    the vertices before it (the fold line included) are."""
+    from contact_edit_ext.contact_edit.domains import _unfolded
+    nx, ny = 21, 5
+    x, y = np.meshgrid(np.linspace(0, 2, nx), np.linspace(0, 0.4, ny), indexing="ij")
+    idx = np.arange(nx * ny).reshape(nx, ny)
+    a, b, c, d = idx[:-1, :-1].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()
+    F = np.concatenate([np.column_stack([a, b, c]), np.column_stack([a, c, d])])
+    X = x.ravel()
+    C = np.column_stack([np.where(X <= 1, X, 2 - X), y.ravel()])
+    dist = np.hypot(X, y.ravel())
+    sound = _unfolded(F, C, dist, v0=0, h=0.1)
+    assert sound[X <= 1 + 1e-9].all() and not sound[X > 1 + 1e-9].any()
+    C2 = np.column_stack([X, y.ravel()])                         # no fold: everything is sound
+    assert _unfolded(F, C2, dist, v0=0, h=0.1).all()
