@@ -7,7 +7,8 @@ from .points import SurfacePoints
 from .axis import Axis
 from .ae import AEPatch
 from .spe import SPEPatch, SPEGroup
-from .boundary import BoundaryPatch, BoundaryTrack
+from .boundary import BoundaryPatch
+from .track import BoundaryTrack
 from .group import PatchGroup
 from .models import OPERATIONS
 from .convert import convert, group
