@@ -24,6 +24,31 @@ def _rollback(snap):
         return []
 
 
+def snapshot():
+    """The stored patch data of every object, for an operator that changes
+    it outside :func:`reports_errors` (the modal grasp solve re-projects
+    stale patches before its worker starts): give it to :func:`roll_back`
+    if the operator is cancelled or fails.  None when there is no bpy data."""
+    return _snapshot()
+
+
+def roll_back(snap, unchanged_since=None):
+    """Put the stored patch data back as it was in ``snap`` (from
+    :func:`snapshot`); returns the names of the objects restored.  With
+    ``unchanged_since`` (a later snapshot) only objects whose data is still
+    as in that snapshot are put back, so edits made by the artist while a
+    modal operator ran are kept."""
+    if snap is not None and unchanged_since is not None:
+        from .store import snapshot as store
+        try:
+            now = store.take()
+        except Exception:                 # no bpy data: nothing to restore
+            return []
+        snap = {k: v for k, v in snap.items()
+                if k in now and k in unchanged_since and store.same(now[k][1], unchanged_since[k][1])}
+    return _rollback(snap)
+
+
 _FLT_MAX = 3.0e38          # Blender clamps inf to FLT_MAX (3.4e38): treat both as not finite
 
 

@@ -13,12 +13,9 @@ rotation DOFs in radians (s_j = 1), location DOFs in units of u (s_j = u).
 Default weights (Table 5.1, area contacts): lambda_d = 1, lambda_n = 1,
 lambda_p = 10.
 
-NLopt specifics: the objective is scaled by 1/f(theta0), the
-gradient is written in place, exceptions in the objective are stored and
-re-raised, the best point is tracked by us, and BOBYQA's steps are clipped
-into the bounds (SLSQP quits after one evaluation when f(theta0) is large;
-an exception in the callback becomes a generic NLopt failure; force_stop
-and roundoff raise; BOBYQA may step outside the bounds).
+The argument checks live in ``solvers.grasp_checks``, the NLopt and
+Levenberg-Marquardt back-ends in ``solvers.backends`` (both re-exported
+here).
 """
 import time
 from dataclasses import dataclass, field
@@ -27,29 +24,14 @@ import numpy as np
 
 from ..contact_edit import args
 from ..contact_edit.errors import ContactEditError
+from .backends import solve_lm as _solve_lm, solve_nlopt as _solve_nlopt
 from .defaults import GRASP
+from .grasp_checks import (GRADIENTS, MAX_ITER, METHODS, _rows3, check_bounds,  # noqa: F401
+                           check_options, locked_mask)
 
 DEFAULT_WEIGHTS = {"distance": GRASP.weight_distance, "normal": GRASP.weight_normal,
                    "prior": GRASP.weight_prior}
-METHODS = ("LD_SLSQP", "LD_LBFGS", "LD_MMA", "LN_BOBYQA", "LM")
-GRADIENTS = ("analytic", "forward")
-MAX_ITER = 10_000_000          # evaluations / iterations a solve may be asked for
 MAX_TARGET_REACH = 1e4         # targets farther than this many rig sizes from the skin are refused
-
-
-def check_bounds(rig, lower, upper, free=None):
-    """Refuse inverted or NaN DOF bounds, naming the DOF."""
-    names = rig.dof_names()
-    idx = np.arange(len(lower)) if free is None else np.asarray(free)
-    try:
-        args.bounds("DOF bounds", lower, upper)
-    except ContactEditError:
-        lo, hi = np.asarray(lower, float), np.asarray(upper, float)
-        bad = np.flatnonzero(np.isnan(lo) | np.isnan(hi) | (lo > hi))
-        k = int(idx[bad[0]]) if len(bad) else 0
-        raise ContactEditError(
-            f"The bounds of DOF {names[k]!r} are invalid (lower {lo[bad[0]]:g} > upper {hi[bad[0]]:g} or "
-            f"NaN): each DOF needs lower <= upper; fix the rig's limits") from None
 
 
 def default_prior_weights(rig, weight=DEFAULT_WEIGHTS["prior"]):
@@ -319,154 +301,3 @@ def solve(rig, hand_faces, hand_bary, target_xyz, target_normals, theta0=None, p
                        time=elapsed, status=status, method=method,
                        contact_distance={"mean": float(d.mean()), "max": float(d.max())},
                        normal_alignment=float(-(U * obj.m).sum(axis=1).mean()), history=history)
-
-
-def check_options(method, max_iter, gradient="analytic"):
-    """The solver options: a known method and gradient, 1 <= max_iter <= MAX_ITER (an integer)."""
-    if not isinstance(method, str) or method not in METHODS:
-        raise ContactEditError(f"Unknown solver {method!r}; choose one of {', '.join(METHODS)}")
-    args.choice("gradient", gradient, GRADIENTS)
-    args.number("max_iter", max_iter, lo=1, hi=MAX_ITER, integer=True)
-
-
-def locked_mask(locked, n):
-    """Bool mask (n,) of locked DOFs from None, a bool mask (n,) or DOF
-    indices; indices are never wrapped (-1) or truncated (0.7)."""
-    lock = np.zeros(n, bool)
-    if locked is None:
-        return lock
-    try:
-        a = np.asarray(locked)
-    except (TypeError, ValueError):
-        raise ContactEditError(f"locked must be DOF indices or a bool mask, got {locked!r}") from None
-    if a.dtype == bool:
-        if a.shape != (n,):
-            raise ContactEditError(f"The locked mask needs one entry per DOF ({n}), got shape {a.shape}")
-        return a.copy()
-    if a.size == 0:
-        return lock
-    lock[args.indices("locked", a.reshape(-1), n, "DOFs")] = True
-    return lock
-
-
-def _rows3(name, a):
-    try:
-        x = np.asarray(a, float)
-    except (TypeError, ValueError):
-        raise ContactEditError(f"{name} must be a numeric (n, 3) array") from None
-    if x.size == 0:
-        return x.reshape(0, 3)
-    if x.ndim != 2 or x.shape[1] != 3:
-        raise ContactEditError(f"{name} must have shape (n, 3), got {x.shape}")
-    return x
-
-
-def _solve_nlopt(obj, x0, method, max_iter, callback, history, gradient, fd_step, ftol_rel,
-                 xtol_rel, stop_flag):
-    import nlopt
-    alg = getattr(nlopt, method)
-    n = len(x0)
-    opt = nlopt.opt(alg, n)
-    f0, _ = obj.value_grad(x0, need_grad=False)
-    scale = 1.0 / max(f0, 1e-300)
-    best = {"f": f0, "x": x0.copy()}
-    failure = []
-
-    def evaluate(x, grad):
-        try:
-            x = np.clip(x, obj.lower, obj.upper)
-            if grad.size:
-                if gradient == "analytic":
-                    f, g = obj.value_grad(x)
-                else:
-                    f, _ = obj.value_grad(x, need_grad=False)
-                    g = np.empty(n)
-                    for k in range(n):
-                        xk = x.copy()
-                        xk[k] += fd_step
-                        g[k] = (obj.value_grad(xk, need_grad=False)[0] - f) / fd_step
-                grad[:] = g * scale
-            else:
-                f, _ = obj.value_grad(x, need_grad=False)
-            if f < best["f"]:
-                best["f"], best["x"] = f, x.copy()
-            history.append((obj.n_eval, f))
-            stop = callback(obj.full(x), f, obj.n_eval) if callback else False
-            if stop or (stop_flag is not None and stop_flag.is_set()):
-                opt.force_stop()
-            return f * scale
-        except Exception as e:          # NLopt would turn this into a generic failure
-            failure.append(e)
-            opt.force_stop()
-            return np.inf
-
-    opt.set_min_objective(evaluate)
-    opt.set_lower_bounds(obj.lower)
-    opt.set_upper_bounds(obj.upper)
-    opt.set_maxeval(int(max_iter))
-    opt.set_ftol_rel(ftol_rel)
-    opt.set_xtol_rel(xtol_rel)
-    if method == "LN_BOBYQA":
-        opt.set_initial_step(np.minimum(0.1 * (obj.upper - obj.lower), 0.2))
-    status = "success"
-    try:
-        opt.optimize(x0)
-        code = opt.last_optimize_result()
-        status = {nlopt.MAXEVAL_REACHED: "max_iter", nlopt.FTOL_REACHED: "converged",
-                  nlopt.XTOL_REACHED: "converged", nlopt.SUCCESS: "converged",
-                  nlopt.STOPVAL_REACHED: "converged",
-                  nlopt.FORCED_STOP: "stopped"}.get(code, f"nlopt code {code}")
-    except nlopt.ForcedStop:
-        status = "stopped"
-    except nlopt.RoundoffLimited:
-        status = "roundoff_limited"
-    except (ValueError, RuntimeError) as e:
-        if not failure:                 # else: our own exception, re-raised below
-            status = f"failed: {e}"
-    if failure:
-        e = failure[0]
-        if isinstance(e, ContactEditError):
-            raise e
-        raise ContactEditError(f"The solver stopped on an error: {e}") from e
-    if status.startswith("failed") and best["f"] >= f0:
-        raise ContactEditError(f"The solver ({method}) {status}")
-    return best["x"], status, obj.n_eval
-
-
-def _solve_lm(obj, x0, max_iter, callback, history):
-    try:
-        from mujoco import minimize
-    except ImportError:
-        raise ContactEditError("The Levenberg-Marquardt solver needs the mujoco package") from None
-    def residual(x):
-        x = np.asarray(x, float)
-        if x.ndim == 1:
-            return obj.residuals(x)
-        return np.stack([obj.residuals(x[:, j]) for j in range(x.shape[1])], axis=1)
-
-    def jacobian(x, r):
-        return obj.residual_jacobian(np.asarray(x, float).reshape(-1))[1]
-
-    class _Stop(Exception):
-        pass
-
-    state = {"it": 0, "x": x0.copy()}
-
-    def it_cb(trace):
-        state["it"] = len(trace)
-        last = trace[-1]
-        x = np.asarray(last.candidate, float).reshape(-1)
-        f = 2.0 * float(last.objective)          # mujoco's quadratic norm is |r|^2 / 2
-        state["x"] = x
-        history.append((len(trace), f))
-        if callback and callback(obj.full(x), f, len(trace)):
-            raise _Stop()
-
-    try:
-        x, trace = minimize.least_squares(x0.astype(float), residual, bounds=[obj.lower, obj.upper],
-                                          jacobian=jacobian, max_iter=int(max_iter), verbose=0,
-                                          iter_callback=it_cb, xtol=1e-8, gtol=1e-8)
-        status = "converged" if len(trace) < max_iter else "max_iter"
-        return np.asarray(x).reshape(-1), status, len(trace)
-    except _Stop:
-        return state["x"], "stopped", state["it"]

@@ -13,6 +13,9 @@ builds one from an armature and its skinned mesh.  Frames and units:
 FK (Blender's): ``pose_b = pose_parent @ rest_parent^-1 @ rest_b @ basis_b``
 with ``basis = T(loc) @ R(rot) @ S(scale)``; the skinning matrix of bone b is
 ``arm_world @ pose_b @ rest_b^-1 @ arm_world^-1``.
+
+Bound points and their posing (dense / sparse) live in ``solvers.binding``
+(:class:`Binding`, re-exported here).
 """
 import math
 from dataclasses import dataclass, fields
@@ -20,6 +23,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from ..contact_edit.errors import ContactEditError
+from .binding import Binding, _check_points, per_bone  # noqa: F401  (re-exported)
 
 AXES = "XYZ"
 
@@ -90,55 +94,6 @@ class Skeleton:
     def rig(self, arm_world, X, N, weights, faces=None):
         """A :class:`Rig` with this skeleton and an LBS skin (world space)."""
         return Rig(*self.values(), arm_world, X, N, weights, faces=faces)
-
-
-def _check_points(faces, bary, n_faces, what):
-    """(faces (k,) int64, bary (k, 3)) of surface points; fractional face
-    indices are refused, never truncated."""
-    f = np.asarray(faces)
-    if f.size and (f.dtype == bool or not np.issubdtype(f.dtype, np.number)
-                   or (np.issubdtype(f.dtype, np.floating) and not (np.mod(f, 1) == 0).all())):
-        raise ContactEditError(f"Contact point faces must be integer face indices, got {f.dtype}")
-    f = f.astype(np.int64).reshape(-1)
-    b = np.asarray(bary, float).reshape(-1, 3)
-    if len(b) != len(f):
-        raise ContactEditError(f"{len(f)} contact point faces but {len(b)} barycentric rows")
-    if len(f) and (f.min() < 0 or f.max() >= n_faces):
-        raise ContactEditError(f"A contact point refers to a face the {what} does not have")
-    return f, b
-
-
-class Binding:
-    """Skin binding of n points: rest positions X, rest normals N (world),
-    weights W (n, B).  Small bindings (contact points) keep the weighted rest
-    data as dense (n, 3B) matrices, so posing and the gradient are a handful
-    of matrix products; large ones (whole skins) keep the sparse (point,
-    bone) entries grouped by bone."""
-
-    DENSE_LIMIT = 400_000        # n x B entries
-
-    def __init__(self, X, N, W):
-        self.X, self.N, self.W = (np.asarray(a, float) for a in (X, N, W))
-        n, B = self.W.shape
-        self.dense = n * B <= self.DENSE_LIMIT
-        if self.dense:
-            self.WX = (self.W[:, :, None] * self.X[:, None, :]).reshape(n, 3 * B)
-            self.WN = (self.W[:, :, None] * self.N[:, None, :]).reshape(n, 3 * B)
-            return
-        import scipy.sparse as sp
-        rows, bones = np.nonzero(self.W)
-        order = np.lexsort((rows, bones))
-        self.rows, self.bones = rows[order], bones[order]
-        self.w = self.W[self.rows, self.bones]
-        self.present, self.starts = np.unique(self.bones, return_index=True)
-        self.ends = np.append(self.starts[1:], len(self.rows))
-        E = len(self.rows)
-        self.S = sp.csr_matrix((self.w, (self.rows, np.arange(E))), shape=(n, E))
-        # [X | N] per entry: one (E_b, 6) @ (6, 6) product poses both
-        self.XNe = np.hstack([self.X[self.rows], self.N[self.rows]])
-
-    def __len__(self):
-        return len(self.X)
 
 
 class Rig:
@@ -310,53 +265,19 @@ class Rig:
         v = slice(None) if vertices is None else np.asarray(vertices, np.int64)
         return Binding(self.X[v], self.N[v], self.W[v])
 
-    @staticmethod
-    def _per_bone(K, X, N):
-        """Y (n,B,3) = K_b applied to X, R (n,B,3) = K_b's linear part on N."""
-        B = len(K)
-        Kl = K[:, :3, :3].reshape(3 * B, 3)
-        Y = (X @ Kl.T + K[:, :3, 3].reshape(-1)).reshape(len(X), B, 3)
-        R = (N @ Kl.T).reshape(len(N), B, 3)
-        return Y, R
+    _per_bone = staticmethod(per_bone)
 
     def _forward(self, theta, bnd, with_generators=False):
         """(generators, skinning matrices K, per-entry posed [position |
         normal] (E, 6) grouped by bone (None on the dense path), P, M)."""
         K, G = self.skin_matrices(theta, with_generators)
-        if bnd.dense:
-            Ls = K[:, :3, :3].transpose(0, 2, 1).reshape(-1, 3)       # rows 3b..3b+2 = L_b^T
-            P = bnd.WX @ Ls + bnd.W @ K[:, :3, 3]
-            M = bnd.WN @ Ls
-            return G, K, None, P, M
-        YR = np.empty_like(bnd.XNe)
-        T = np.zeros((6, 6))
-        for b, s0, s1 in zip(bnd.present, bnd.starts, bnd.ends):
-            LT = K[b, :3, :3].T
-            T[:3, :3] = LT
-            T[3:, 3:] = LT
-            np.matmul(bnd.XNe[s0:s1], T, out=YR[s0:s1])
-            YR[s0:s1, :3] += K[b, :3, 3]
-        PM = bnd.S @ YR
-        return G, K, YR, PM[:, :3], PM[:, 3:]
+        YR, P, M = bnd.pose(K)
+        return G, K, YR, P, M
 
     def _moments(self, bnd, K, YR, gP, gM):
         """Per-bone Q_b = sum_n w_nb (gP_n Y_nb^T + gM_n R_nb^T) (B, 9) and
         q_b = sum_n w_nb gP_n (B, 3)."""
-        B = len(self.names)
-        if bnd.dense:
-            L = K[:, :3, :3]
-            A = (gP.T @ bnd.WX + gM.T @ bnd.WN).reshape(3, B, 3).transpose(1, 0, 2)
-            q = bnd.W.T @ gP
-            Q = A @ L.transpose(0, 2, 1) + q[:, :, None] * K[:, None, :3, 3]
-            return Q.reshape(B, 9), q
-        gPM = bnd.w[:, None] * np.hstack([gP, gM])[bnd.rows]          # (E, 6)
-        Q = np.zeros((B, 3, 3))
-        for b, s0, s1 in zip(bnd.present, bnd.starts, bnd.ends):
-            Q6 = gPM[s0:s1].T @ YR[s0:s1]
-            Q[b] = Q6[:3, :3] + Q6[3:, 3:]
-        q = np.zeros((B, 3))
-        q[bnd.present] = np.add.reduceat(gPM[:, :3], bnd.starts, axis=0)
-        return Q.reshape(B, 9), q
+        return bnd.moments(K, YR, gP, gM)
 
     def skin(self, theta, binding=None):
         """Posed world positions and unit normals of bound points (default:

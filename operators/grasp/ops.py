@@ -10,7 +10,7 @@ from bpy.props import BoolProperty, FloatProperty, IntProperty, StringProperty
 from ...contact_edit.errors import ContactEditError
 from ...solvers.defaults import CONTACTS
 from .. import bridge
-from ..reporting import reports_errors
+from ..reporting import check_properties, reports_errors, roll_back, snapshot
 from ..store import patches
 from . import solve as gs
 from .settings import contact_props, settings, solver_props
@@ -53,12 +53,25 @@ class CONTACTEDIT_OT_solve_grasp(bpy.types.Operator):
     def invoke(self, context, event):
         if bpy.app.background or context.window_manager is None:
             return self.execute(context)
+        return self.start_modal(context)
+
+    def start_modal(self, context):
+        """Read the solve and start it on a worker thread, polled by
+        :meth:`modal` from a timer.  The stored patches are snapshot first:
+        preparing may re-project stale ones, which Esc or a failure undoes
+        (:meth:`_abandon`)."""
         from ...solvers.session import SolveSession
+        self._snap = snapshot()
         try:
+            check_properties(self)
             self._prep = gs.prepare(context, self)
-        except ContactEditError as e:
+        except Exception as e:
+            roll_back(self._snap)
+            if not isinstance(e, ContactEditError):
+                raise
             self.report({"WARNING"}, str(e))
             return {"CANCELLED"}
+        self._prepared = snapshot()        # what the re-projection wrote (kept if edited meanwhile)
         self._session = SolveSession(self._prep.request.solve).start()
         wm = context.window_manager
         self._timer = wm.event_timer_add(0.1, window=context.window)
@@ -66,6 +79,18 @@ class CONTACTEDIT_OT_solve_grasp(bpy.types.Operator):
         wm.progress_begin(0, max(1, self._prep.request.max_iter))
         context.workspace.status_text_set("Solving grasp…  Esc: cancel and restore the pose")
         return {"RUNNING_MODAL"}
+
+    def _abandon(self, context, message):
+        """Esc or a failure: the pose before the solve and the stored patches
+        as they were before :meth:`start_modal` (a re-projection of stale
+        patches is undone, unless the artist edited those objects while the
+        solve ran); a WARNING report and CANCELLED."""
+        prep = self._prep
+        bridge.set_pose(prep.arm, prep.rig, prep.original)
+        roll_back(self._snap, unchanged_since=self._prepared)
+        context.view_layer.update()
+        self.report({"WARNING"}, message)
+        return {"CANCELLED"}
 
     def _cleanup(self, context):
         wm = context.window_manager
@@ -80,11 +105,8 @@ class CONTACTEDIT_OT_solve_grasp(bpy.types.Operator):
         if event.type in {"ESC", "RIGHTMOUSE"} and event.value == "PRESS":
             self._session.cancel()
             self._session.wait(5.0)
-            bridge.set_pose(prep.arm, prep.rig, prep.original)
-            context.view_layer.update()
             self._cleanup(context)
-            self.report({"WARNING"}, "Solve cancelled; pose restored")
-            return {"CANCELLED"}
+            return self._abandon(context, "Solve cancelled; pose restored")
         if event.type != "TIMER":
             return {"PASS_THROUGH"}
         state, latest = self._session.poll()
@@ -100,13 +122,11 @@ class CONTACTEDIT_OT_solve_grasp(bpy.types.Operator):
             return {"RUNNING_MODAL"}
         self._cleanup(context)
         if state == "failed":
-            bridge.set_pose(prep.arm, prep.rig, prep.original)
-            self.report({"WARNING"}, str(self._session.error))
-            return {"CANCELLED"}
+            return self._abandon(context, str(self._session.error))
         try:
             gs.finish(context, prep, self._session.result, self.report_path)
         except ContactEditError as e:
-            self.report({"WARNING"}, str(e))
+            return self._abandon(context, str(e))
         self.report({"INFO"}, gs.summary(self._session.result, prep.prior_kind))
         return {"FINISHED"}
 

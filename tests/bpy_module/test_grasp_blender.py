@@ -421,3 +421,167 @@ def test_an_inverted_limit_rotation_names_the_bone_and_the_axis():
     c.min_x, c.max_x = 0.5, -0.5
     with pytest.raises(RuntimeError, match=rf"Bone {pb.name}, X axis: the Limit Rotation"):
         bpy.ops.contact_edit.solve_grasp(armature=arm.name, hand=hand.name)
+
+
+# ------------------------------------------------------------ the modal solve, without a window
+class _WindowManager:
+    """What the modal Solve Grasp asks of ``context.window_manager``."""
+    def event_timer_add(self, step, window=None):
+        return "timer"
+
+    def event_timer_remove(self, timer):
+        pass
+
+    def modal_handler_add(self, op):
+        pass
+
+    def progress_begin(self, lo, hi):
+        pass
+
+    def progress_update(self, value):
+        pass
+
+    def progress_end(self):
+        pass
+
+
+def _modal_op(**props):
+    """A stand-in for the Solve Grasp operator instance (its properties at
+    their registered defaults, then ``props``) running the real operator's
+    modal methods, and a context without a window."""
+    from types import SimpleNamespace as NS
+    from contact_edit_ext.operators.grasp.ops import CONTACTEDIT_OT_solve_grasp as OT
+
+    class Op:
+        start_modal, modal, _abandon, _cleanup = OT.start_modal, OT.modal, OT._abandon, OT._cleanup
+        _session = _timer = None
+
+        def __init__(self):
+            self.reports = []
+
+        def report(self, kind, message):
+            self.reports.append((next(iter(kind)), message))
+
+    op = Op()
+    for p in bpy.ops.contact_edit.solve_grasp.get_rna_type().properties:
+        if p.identifier != "rna_type":
+            setattr(op, p.identifier, p.default)
+    op.__dict__.update(props)
+    ctx = NS(scene=bpy.context.scene, view_layer=bpy.context.view_layer, active_object=None, window=None,
+             window_manager=_WindowManager(), workspace=NS(status_text_set=lambda text: None), area=None)
+    return op, ctx
+
+
+def _tick(op, ctx, until=lambda op: False, timeout=20.0):
+    """Timer events until the operator ends or ``until(op)``; returns its last answer."""
+    import time
+    from types import SimpleNamespace as NS
+    t0 = time.perf_counter()
+    while time.perf_counter() - t0 < timeout:
+        r = op.modal(ctx, NS(type="TIMER", value="NOTHING"))
+        if r != {"RUNNING_MODAL"} or until(op):
+            return r
+        time.sleep(0.02)
+    raise AssertionError("the modal solve did not end")
+
+
+@pytest.fixture
+def stale_pairs():
+    """The default mug pairs with one hand and one mug patch made stale (as
+    after a mesh edit): a solve re-projects them first."""
+    from contact_edit_ext.operators.store import snapshot
+    arm, hand = open_default()
+    mug_obj = bpy.data.objects["CE_Mug"]
+    patches.store_pairs(hand, mug_obj, _default_pairs()[0])
+    hand.contact_edit.patches[1].fingerprint = "an older topology"
+    mug_obj.contact_edit.patches[2].fingerprint = "an older topology"
+    rig = bridge.rig_from_blender(arm, hand)
+    return arm, hand, mug_obj, rig, snapshot
+
+
+def _slow_solves(monkeypatch, fail=False):
+    """SolveRequest.solve pausing at every evaluation (so Esc finds it
+    running), or failing after a few evaluations."""
+    import time
+    real = grasp.SolveRequest.solve
+
+    def solve(self, callback=None, **extra):
+        def slow(theta, f, n):
+            time.sleep(0.005)
+            if fail and n >= 3:
+                raise ContactEditError("simulated solver failure")
+            return callback(theta, f, n)
+        return real(self, callback=slow, **extra)
+    monkeypatch.setattr(grasp.SolveRequest, "solve", solve)
+
+
+def test_cancelling_the_modal_solve_undoes_its_reprojection_and_pose(stale_pairs, monkeypatch):
+    from types import SimpleNamespace as NS
+    arm, hand, mug_obj, rig, snapshot = stale_pairs
+    th0 = bridge.get_pose(arm, rig)
+    before = snapshot.state()
+    _slow_solves(monkeypatch)
+    op, ctx = _modal_op(armature=arm.name, hand=hand.name, max_iter=100_000)
+    assert op.start_modal(ctx) == {"RUNNING_MODAL"}
+    assert sum("re-projected 1 patch(es)" in m for _, m in op.reports) == 2       # hand and mug
+    assert not snapshot.same(snapshot.state(), before)                            # it wrote
+    assert _tick(op, ctx, until=lambda op: op._session.latest is not None
+                 and op._session.latest[2] >= 5) == {"RUNNING_MODAL"}
+    _tick(op, ctx, until=lambda op: True)                                         # the pose follows
+    assert np.abs(bridge.get_pose(arm, rig) - th0).max() > 1e-4
+    assert op.modal(ctx, NS(type="ESC", value="PRESS")) == {"CANCELLED"}
+    assert op.reports[-1] == ("WARNING", "Solve cancelled; pose restored")
+    assert snapshot.same(snapshot.state(), before)                                # exactly as before
+    assert hand.contact_edit.patches[1].fingerprint == "an older topology"
+    assert np.abs(bridge.get_pose(arm, rig) - th0).max() < 1e-6
+    assert "contact_edit_last_solution" not in arm
+    # an object the artist edited while the solve ran keeps the edit
+    op, ctx = _modal_op(armature=arm.name, hand=hand.name, max_iter=100_000)
+    assert op.start_modal(ctx) == {"RUNNING_MODAL"}
+    mug_obj.contact_edit.patches[0].name = "edited meanwhile"
+    assert op.modal(ctx, NS(type="ESC", value="PRESS")) == {"CANCELLED"}
+    after = snapshot.state()
+    assert snapshot.same(after[hand.name], before[hand.name])
+    assert mug_obj.contact_edit.patches[0].name == "edited meanwhile"
+    assert mug_obj.contact_edit.patches[2].fingerprint == bridge.surface_mesh(mug_obj).fingerprint
+
+
+def test_a_failing_modal_solve_undoes_its_reprojection_and_pose(stale_pairs, monkeypatch, tmp_path):
+    arm, hand, mug_obj, rig, snapshot = stale_pairs
+    th0 = bridge.get_pose(arm, rig)
+    before = snapshot.state()
+    _slow_solves(monkeypatch, fail=True)
+    op, ctx = _modal_op(armature=arm.name, hand=hand.name, max_iter=100_000)
+    assert op.start_modal(ctx) == {"RUNNING_MODAL"}
+    assert not snapshot.same(snapshot.state(), before)
+    assert _tick(op, ctx) == {"CANCELLED"}
+    assert op.reports[-1] == ("WARNING", "simulated solver failure")
+    assert snapshot.same(snapshot.state(), before)
+    assert np.abs(bridge.get_pose(arm, rig) - th0).max() < 1e-6
+    # the solve succeeds but its report cannot be written: nothing is kept either
+    monkeypatch.undo()
+    blocker = tmp_path / "a file"
+    blocker.write_text("")
+    op, ctx = _modal_op(armature=arm.name, hand=hand.name, max_iter=20, report_path=str(blocker / "r.json"))
+    assert op.start_modal(ctx) == {"RUNNING_MODAL"}
+    assert _tick(op, ctx) == {"CANCELLED"}
+    assert op.reports[-1][0] == "WARNING" and "Cannot write the report" in op.reports[-1][1]
+    assert snapshot.same(snapshot.state(), before)
+    assert np.abs(bridge.get_pose(arm, rig) - th0).max() < 1e-6
+    assert "contact_edit_last_solution" not in arm and "contact_edit_report" not in arm
+    # a solve that cannot even be prepared leaves nothing behind
+    good = mug_obj.contact_edit.patches[0].axis_json
+    mug_obj.contact_edit.patches[0].axis_json = "{oops"
+    damaged = snapshot.state()
+    op, ctx = _modal_op(armature=arm.name, hand=hand.name)
+    assert op.start_modal(ctx) == {"CANCELLED"}
+    assert "damaged stored data" in op.reports[-1][1]
+    assert snapshot.same(snapshot.state(), damaged)
+    # without the faults the same modal solve finishes and keeps the re-projection
+    mug_obj.contact_edit.patches[0].axis_json = good
+    op, ctx = _modal_op(armature=arm.name, hand=hand.name, max_iter=20)
+    assert op.start_modal(ctx) == {"RUNNING_MODAL"}
+    assert _tick(op, ctx) == {"FINISHED"}
+    assert hand.contact_edit.patches[1].fingerprint == bridge.surface_mesh(hand).fingerprint
+    assert np.abs(bridge.get_pose(arm, rig) - th0).max() > 1e-4
+    assert "contact_edit_last_solution" in arm
