@@ -35,6 +35,11 @@ class _Domain:
             raise ContactEditError("The reference direction is perpendicular to the surface")
         return v / nv
 
+    def centres(self, pts, P):
+        """Candidate origins of a pack (indices into the points, best
+        first): here the point nearest the 3D centroid."""
+        return [_nearest_centroid(P)]
+
     def rotate(self, p, ref, angle):
         n = self.normal(p)
         c, s = np.cos(angle), np.sin(angle)
@@ -53,6 +58,32 @@ class _MeshDomain(_Domain):
 
     def check_radius(self, r):
         args.check_trace_lengths(self.s, r, "The SPE patch")
+
+    def centres(self, pts, P, sweeps=6):
+        """Candidate origins (indices into the points, best first): the
+        patch's centre on the edge graph (the point of least eccentricity
+        against ``sweeps`` farthest-point extremes, which keeps a patch round
+        a hole's rim within the chart), then the point nearest the 3D
+        centroid.  Raises if the patch has separate islands."""
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.csgraph import dijkstra
+        from .embedding import _patch_region
+        local = _patch_region(self.s, *pts)
+        F = local.F
+        e = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
+        w = np.linalg.norm(local.V[e[:, 0]] - local.V[e[:, 1]], axis=1)
+        n = len(local.V)
+        G = coo_matrix((w, (e[:, 0], e[:, 1])), shape=(n, n)).tocsr()
+        nv = local.local_vertex[self.s.nearest_vertices(*pts)]
+        i0 = _nearest_centroid(P)
+        src, lo, ecc = nv[i0], None, np.zeros(len(nv))
+        for _ in range(sweeps):
+            dv = dijkstra(G, directed=False, indices=int(src))[nv]
+            ecc = np.maximum(ecc, dv)
+            lo = dv if lo is None else np.minimum(lo, dv)
+            src = nv[int(np.argmax(lo))]
+        ic = int(np.argmin(ecc))
+        return [ic] if nv[ic] == nv[i0] else [ic, i0]
 
     def xyz(self, p):
         return self.s.positions([p[0]], [p[1]])[0]
@@ -170,8 +201,10 @@ class _CloudDomain(_Domain):
         return self.s.P[p]
 
     def reach(self, rmax):
-        """Radius of the sub-cloud a patch reaching ``rmax`` is reconstructed on."""
-        return 1.5 * rmax + 4 * self.h
+        """Radius of the sub-cloud a patch reaching ``rmax`` is reconstructed
+        on: 1.5 rmax + 4 h rounded up to whole spacings (so that packing finds
+        a radius whose logmap gives the same max r, :meth:`log`)."""
+        return float(np.ceil(1.5 * rmax / self.h + 4.0)) * self.h
 
     def _frame(self, p, radius=None):
         idx, solver = self.s.local(p, radius or 12 * self.h)
@@ -199,14 +232,27 @@ class _CloudDomain(_Domain):
         return idx, idx, C, dist, _consistent(C, dist, self.h)
 
     def log(self, origin, ref, points):
+        """(r, theta) of cloud points from origin, on the very sub-cloud
+        ``reconstruct()`` searches (radius ``reach(max r)``, found by
+        iterating on max r, as on a mesh)."""
         (idx,) = points
         far = float(np.linalg.norm(self.s.P[idx] - self.s.P[origin], axis=1).max(initial=0.0))
-        cand, _, C, _, _ = self.coords(origin, ref, 2 * far + 4 * self.h)
-        pos = np.searchsorted(cand, idx)
-        if (pos >= len(cand)).any() or (cand[np.minimum(pos, len(cand) - 1)] != idx).any():
+        radius, got = 2 * far + 4 * self.h, None
+        for _ in range(5):
+            cand, _, C, _, _ = self.coords(origin, ref, radius)
+            pos = np.searchsorted(cand, idx)
+            if (pos >= len(cand)).any() or (cand[np.minimum(pos, len(cand) - 1)] != idx).any():
+                radius *= 1.5
+                continue
+            c = C[pos]
+            got = np.hypot(c[:, 0], c[:, 1]), np.arctan2(c[:, 1], c[:, 0])
+            nxt = self.reach(float(got[0].max(initial=0.0)))
+            if abs(nxt - radius) <= 1e-9 * self.h:
+                break
+            radius = nxt
+        if got is None:
             raise ContactEditError("Internal: contact point outside the origin's neighbourhood")
-        c = C[pos]
-        return np.hypot(c[:, 0], c[:, 1]), np.arctan2(c[:, 1], c[:, 0])
+        return got
 
     def transport(self, src, ref, dst):
         d = np.linalg.norm(self.s.P[dst] - self.s.P[src])
@@ -234,6 +280,10 @@ class _CloudDomain(_Domain):
 
     def output(self, idx):
         return np.asarray(idx, np.int64)
+
+
+def _nearest_centroid(P):
+    return int(np.argmin(np.linalg.norm(P - P.mean(axis=0), axis=1)))
 
 
 def _consistent(C, dist, h):

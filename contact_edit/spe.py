@@ -31,6 +31,7 @@ from .models import ContactModel, check_dict
 
 SCHEMA_VERSION = 1
 MODEL = "SPE"
+MAX_MISSED = 0.005      # a pack with more missed points than this fraction is refused (the issue's 0.5 %)
 
 
 class SPEPatch(ContactModel):
@@ -73,9 +74,16 @@ class SPEPatch(ContactModel):
     @classmethod
     def from_points(cls, surface, *points, origin=None, toward=None, name="Patch"):
         """Pack contact points: ``(faces, bary)`` on a mesh, ``(indices,)`` on
-        a cloud.  ``origin``/``toward``: surface points (None: the contact
-        point nearest the centroid, and the point farthest from it); the
-        reference direction is the geodesic origin -> toward."""
+        a cloud.  ``origin``/``toward``: surface points (None: the patch's
+        centre, and the point farthest from it); the reference direction is
+        the geodesic origin -> toward.
+
+        The patch must fit one unfolded logmap chart around its origin: if
+        more than ``MAX_MISSED`` of the points (any point, below 200 points)
+        cannot be embedded (``missed``), the pack is refused with the cause
+        (:func:`_refuse`); fewer are kept, flagged.  With no ``origin``, the
+        centre on the edge graph (least eccentric patch point) is tried
+        first, then the point nearest the 3D centroid; the better is kept."""
         d = _domain(surface)
         pts = _points(d, points)
         n = len(pts[0])
@@ -83,9 +91,21 @@ class SPEPatch(ContactModel):
             raise ContactEditError("A patch needs at least one contact point")
         P = d.s.positions(*pts)
         if origin is None:
-            i = int(np.argmin(np.linalg.norm(P - P.mean(axis=0), axis=1)))
-            origin = (pts[0][i], pts[1][i]) if len(pts) == 2 else int(pts[0][i])
-        origin = d.point(origin)
+            origins = [(pts[0][i], pts[1][i]) if len(pts) == 2 else int(pts[0][i]) for i in d.centres(pts, P)]
+        else:
+            origins = [origin]
+        allowed = int(np.floor(MAX_MISSED * n))
+        best = None
+        for o in origins:
+            patch = cls._pack(d, surface, pts, P, d.point(o), toward, name)
+            if best is None or patch.missed.sum() < best.missed.sum():
+                best = patch
+            if best.missed.sum() <= allowed:
+                return best
+        _refuse(best, n)
+
+    @classmethod
+    def _pack(cls, d, surface, pts, P, origin, toward, name):
         po = d.xyz(origin)
         if toward is None:
             j = int(np.argmax(np.linalg.norm(P - po, axis=1)))
@@ -97,6 +117,9 @@ class SPEPatch(ContactModel):
             raise ContactEditError("The origin and the direction point coincide")
         ref = d.direction_toward(origin, toward)
         r, th = d.log(origin, ref, pts)
+        if not (np.isfinite(r).all() and np.isfinite(th).all()):
+            raise ContactEditError("The patch has separate islands (for example two fingertips, or a dab "
+                                   "reaching the next finger): make one patch per island and group them")
         patch = cls(surface, origin, ref, r, th, name, crossing=_crossings(P, r, th, d.h))
         patch.toward = toward
         patch.pack_error = _pack_error(d, pts, patch.reconstruct())
@@ -231,15 +254,30 @@ class SPEPatch(ContactModel):
 
 def _pack_error(d, pts, rec):
     """Per point, how far (in h) the reconstruction lands beyond the model's
-    resolution: on a mesh, past the farthest corner of the point's own face
-    (reconstruction picks a vertex); on a cloud, the distance to the point."""
+    resolution: on a mesh, beyond the point's neighbourhood - its nearest
+    corner plus half its face's longest edge (reconstruction picks a vertex,
+    Eq. 4.1; any vertex about as near as the nearest one is exact); on a
+    cloud, the distance to the point."""
     P = d.s.positions(*pts)
     Q = d.s.positions(*rec) if isinstance(rec, tuple) else d.s.positions(rec)
     gap = np.linalg.norm(Q - P, axis=1)
     if isinstance(d, _MeshDomain):
-        corners = d.s.V[d.s.F[pts[0]]]
-        gap = np.maximum(gap - np.linalg.norm(corners - P[:, None], axis=2).max(axis=1), 0.0)
+        T = d.s.V[d.s.F[pts[0]]]
+        near = np.linalg.norm(T - P[:, None], axis=2).min(axis=1)
+        longest = np.linalg.norm(T - np.roll(T, 1, axis=1), axis=2).max(axis=1)
+        gap = np.maximum(gap - near - 0.5 * longest, 0.0)
     return gap / d.h
+
+
+def _refuse(patch, n):
+    """Refuse a pack whose points do not fit one unfolded chart, in an
+    artist's words, with the numbers."""
+    k = int(patch.missed.sum())
+    raise ContactEditError(
+        f"{k} of {n} points ({100 * k / n:.2f} %, more than the {100 * MAX_MISSED:g} % allowed) cannot be "
+        "embedded in an SPE patch: the patch wraps "
+        "around past where one chart from its centre unfolds (around a finger, across a gap or over a "
+        "rim). Use an AE patch, which follows an axis, or paint a smaller patch")
 
 
 def _crossings(P, r, th, h, k=8):

@@ -324,15 +324,21 @@ def test_non_manifold_scan_spe_works_ae_refuses():
     assert np.array_equal(sp.reconstruct(), idx)
 
 
-def test_tentacle_around_a_pole_ae_holds_spe_folds_over():
+def test_tentacle_around_a_pole_ae_holds_spe_folds_over(monkeypatch):
     """Fig. 4.8 / 4.10: a helical strip winding 1.2 times around a cylinder,
-    transferred onto a thicker one; the isometric answer is known."""
+    transferred onto a thicker one; the isometric answer is known.  The SPE
+    pack is refused (the strip wraps past one chart); with the refusal off,
+    the transferred SPE patch folds over and says so."""
+    from contact_edit_ext.contact_edit import spe
     c = tentacle_case()
     src, tgt, (f, b), axis = c["src"], c["tgt"], c["points"], c["axis"]
     start, toward, want = c["start"], c["toward"], c["want"]
     h = src.mean_edge_length
     ae = AEPatch.from_points(src, f, b, axis=axis).transfer(tgt, start, toward, mirror=False)
     e_ae = np.linalg.norm(tgt.positions(*ae.reconstruct()) - want, axis=1)
+    with pytest.raises(ContactEditError, match=r"of 1500 points .* wraps around .* Use an AE patch"):
+        SPEPatch.from_points(src, f, b, origin=axis[0], toward=axis[1])
+    monkeypatch.setattr(spe, "MAX_MISSED", 1.0)
     sp = SPEPatch.from_points(src, f, b, origin=axis[0], toward=axis[1]).transfer(tgt, start, toward,
                                                                                   mirror=False)
     e_sp = np.linalg.norm(tgt.positions(*sp.reconstruct()) - want, axis=1)

@@ -138,3 +138,56 @@ def test_unfolded_chart_drops_vertices_past_a_fold():
     assert sound[X <= 1 + 1e-9].all() and not sound[X > 1 + 1e-9].any()
     C2 = np.column_stack([X, y.ravel()])                         # no fold: everything is sound
     assert _unfolded(F, C2, dist, v0=0, h=0.1).all()
+
+
+def test_spe_pack_refuses_a_patch_wrapping_round_the_rim(genus4, monkeypatch):
+    """A pack with more than 0.5 % of its points missed (here a 3D disc
+    reaching round the plate's rim onto its underside) is refused with the
+    cause; the others keep at most that many flags, none unflagged off."""
+    from contact_edit_ext.contact_edit import ContactEditError, spe
+    m = genus4
+    rng = np.random.default_rng(1)
+    discs = [_disc(m, int(rng.integers(100, 401)), rng) for _ in range(5)]
+    for f, b in discs[:4]:
+        s = SPEPatch.from_points(m, f, b)
+        assert s.missed.sum() <= int(0.005 * s.count)
+        rf, rb = s.reconstruct()
+        e = np.linalg.norm(m.positions(rf, rb) - m.positions(f, b), axis=1) / m.mean_edge_length
+        assert e[~s.missed].max() <= 1.5                       # vertex resolution: measured 1.0 h
+    f, b = discs[4]
+    with pytest.raises(ContactEditError, match=r"of 304 points .* wraps around .* Use an AE patch"):
+        SPEPatch.from_points(m, f, b)
+    monkeypatch.setattr(spe, "MAX_MISSED", 1.0)
+    s = SPEPatch.from_points(m, f, b)
+    assert s.missed.mean() > 0.02                              # measured 13 of 304
+    # the missed points are on the plate's underside (normals opposite the origin's)
+    assert (m.face_normals[f[s.missed]] @ m.face_normals[s.origin[0]] < -0.5).mean() > 0.8
+
+
+def test_spe_pack_names_separate_islands(genus4):
+    from contact_edit_ext.contact_edit import ContactEditError
+    m = genus4
+    lo, hi = np.argmin(m.V[:, 0]), np.argmax(m.V[:, 0])
+    pts = []
+    for v in (lo, hi):
+        near = np.argsort(np.linalg.norm(m.V - m.V[v], axis=1))[:40]
+        pts.append(m.vertex_points(near))
+    f = np.concatenate([pts[0][0], pts[1][0]])
+    b = np.vstack([pts[0][1], pts[1][1]])
+    with pytest.raises(ContactEditError, match="separate islands"):
+        SPEPatch.from_points(m, f, b)
+
+
+def test_cloud_spe_packs_on_the_chart_it_searches():
+    """On a cloud, packing iterates to the sub-cloud reconstruct() uses, so
+    every point comes back as itself (before: 1 point in ~60 off by a
+    neighbour on a quarter of coarse dabs)."""
+    from contact_edit_ext.contact_edit import PointCloud
+    V, _ = geometry.coarse_bumpy(n_vertices=1200, amp=0.5)
+    c = PointCloud(V)
+    rng = np.random.default_rng(3)
+    for _ in range(6):
+        i0 = int(rng.integers(c.n_points))
+        idx = np.argsort(np.linalg.norm(c.P - c.P[i0], axis=1))[:int(rng.integers(30, 120))]
+        s = SPEPatch.from_points(c, idx)
+        assert np.array_equal(s.reconstruct(), idx) and not s.missed.any()
