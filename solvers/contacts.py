@@ -35,13 +35,14 @@ def contacts_from_pose(rig, theta, hand_mesh, object_mesh, distance=CONTACTS.dis
     keep, of, ob, _ = pair_by_rays(V[near], N[near], object_mesh, cutoff)
     verts = near[keep]
     bones = rig.dominant_bone()[verts]
+    labels = getattr(rig, "deform_names", rig.names)    # a control rig names its deform bones
     pairs = []
     for b in np.unique(bones):
         sel = np.flatnonzero(bones == b)
         if len(sel) < min_points:
             continue
         hf, hb = hand_mesh.vertex_points(verts[sel])
-        name = rig.names[b]
+        name = labels[b]
         try:
             hp = AEPatch.from_points(hand_mesh, hf, hb, name=name)
             op = AEPatch.from_points(object_mesh, of[sel], ob[sel], name=name)

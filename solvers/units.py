@@ -44,7 +44,7 @@ class UnitRig:
     """
 
     def __init__(self, names, dofs, lower, upper, rest_theta, model, X, N, weights, faces=None,
-                 unit_names=None, loc0=None, rot0=None):
+                 unit_names=None, loc0=None, rot0=None, unit_bones=None):
         self.names = list(names)
         B = len(self.names)
         self.loc0 = np.zeros((B, 3)) if loc0 is None else np.asarray(loc0, float).copy()
@@ -66,6 +66,10 @@ class UnitRig:
         if self.W.shape[0] != len(self.X):
             raise ContactEditError("Skin weights must have one row per vertex")
         self.unit_names = list(unit_names) if unit_names is not None else None
+        # the deform bone of each unit (B-Bone joints share their bone)
+        ub = list(unit_bones) if unit_bones is not None else [str(u) for u in range(self.W.shape[1])]
+        self.deform_names = list(dict.fromkeys(ub))
+        self._unit_bone = np.array([self.deform_names.index(b) for b in ub], np.int64)
         self.faces = None if faces is None else np.asarray(faces, np.int64)
 
     # ------------------------------------------------------------ basics
@@ -103,8 +107,11 @@ class UnitRig:
         return float(np.linalg.norm(self.X.max(axis=0) - self.X.min(axis=0)))
 
     def dominant_bone(self):
-        """Index of the unit with the largest weight, per skin vertex."""
-        return np.argmax(self.W, axis=1)
+        """Index into ``deform_names`` of the deform bone with the largest
+        weight (its joints summed), per skin vertex."""
+        per_bone = np.zeros((len(self.W), len(self.deform_names)))
+        np.add.at(per_bone.T, self._unit_bone, self.W.T)
+        return np.argmax(per_bone, axis=1)
 
     # ------------------------------------------------------------ binding
     def binding(self, faces, bary):

@@ -25,7 +25,7 @@ from ...contact_edit.errors import ContactEditError
 from ...solvers.rig import AXES, Dof
 from ...solvers.units import UnitRig, joint_weights, normalize_weights
 from .mesh import mesh_triangles, transform
-from .rig import _euler_channels, _limits, _rest_size, _weights
+from .rig import _euler_channels, _limits, _rest_size, _weights, check_skin
 
 EULER = {"XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX"}
 PREFIXES = ("DEF-", "ORG-", "MCH-", "VIS-")
@@ -46,6 +46,20 @@ def deform_bones(arm_obj, mesh_obj):
 
 def is_rigify(arm_obj):
     return "rig_id" in arm_obj.data.keys()
+
+
+def needs_controls(arm_obj):
+    """True for rigs whose deform bones follow control bones: Rigify rigs,
+    and any armature with constraints other than Limit Rotation or with
+    drivers on its pose."""
+    if arm_obj is None or arm_obj.type != "ARMATURE":
+        return False
+    if is_rigify(arm_obj):
+        return True
+    ad = arm_obj.animation_data
+    if ad is not None and any(d.data_path.startswith("pose.bones") for d in ad.drivers):
+        return True
+    return any(c.enabled and c.type != "LIMIT_ROTATION" for pb in arm_obj.pose.bones for c in pb.constraints)
 
 
 def rigify_controls(arm_obj, deform):
@@ -197,11 +211,12 @@ class MeasuredPose:
         return dK
 
     @contextmanager
-    def session(self):
-        """Mute the skin's modifiers while measuring (only the armature then
-        evaluates); restore them and the control channels afterwards."""
+    def session(self, mute=True):
+        """Measure inside this: the skin's modifiers muted (``mute``: only the
+        armature then evaluates; a modal solve that shows its progress keeps
+        them), the control channels restored afterwards."""
         import bpy
-        keep = [(m, m.show_viewport) for m in self.mute]
+        keep = [(m, m.show_viewport) for m in self.mute] if mute else []
         saved = [(pb, tuple(pb.location), tuple(pb.rotation_euler), tuple(pb.rotation_quaternion),
                   tuple(pb.rotation_axis_angle)) for pb in (self.arm.pose.bones[n] for n in self.names)]
         for m, _ in keep:
@@ -255,6 +270,7 @@ def control_rig_from_blender(arm_obj, mesh_obj, controls=None, root=None, root_l
     bpy.context.view_layer.update()
     if arm_obj is None or arm_obj.type != "ARMATURE":
         raise ContactEditError(f"{getattr(arm_obj, 'name', 'Nothing')} is not an armature")
+    check_skin(arm_obj, mesh_obj)
     deform = deform_bones(arm_obj, mesh_obj)
     if not deform:
         raise ContactEditError(f"{mesh_obj.name} has no vertex groups of {arm_obj.name}'s deform bones")
@@ -306,7 +322,8 @@ def control_rig_from_blender(arm_obj, mesh_obj, controls=None, root=None, root_l
     mute = [m for m in mesh_obj.modifiers if m.show_viewport]
     model = MeasuredPose(arm_obj, names, dofs, loc0, rot0, units, step, size, mute)
     return UnitRig(names, dofs, lo, hi, theta0, model, X, Nrm, W, faces=F,
-                   unit_names=[b if j < 0 else f"{b}[{j}]" for b, j in units], loc0=loc0, rot0=rot0)
+                   unit_names=[b if j < 0 else f"{b}[{j}]" for b, j in units], loc0=loc0, rot0=rot0,
+                   unit_bones=[b for b, _ in units])
 
 
 def _units(arm_obj, deform, Wb, X_world):

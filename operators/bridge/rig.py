@@ -13,6 +13,12 @@ EULER = {"XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX"}
 
 def _check_supported(arm_obj, mesh_obj):
     _check_armature(arm_obj)
+    check_skin(arm_obj, mesh_obj)
+
+
+def check_skin(arm_obj, mesh_obj):
+    """The skin must be deformed by one vertex-group Armature modifier of
+    ``arm_obj`` and nothing else (what the numpy skinning reproduces)."""
     if mesh_obj is None or mesh_obj.type != "MESH":
         raise ContactEditError("Choose the skinned mesh of the rig")
     mods = [m for m in mesh_obj.modifiers if m.show_viewport]

@@ -19,6 +19,58 @@ REPORT_PATH = StringProperty(name="Report Path", subtype="FILE_PATH", default=""
                              description="Write the JSON report here ('//' = next to the .blend file)")
 
 
+class MeasuredSession:
+    """The modal solve of a rig Blender evaluates (constraints, drivers,
+    B-Bones): LM one iteration per timer tick in the main thread, inside the
+    rig's measuring session; the same poll/cancel/wait/result interface as
+    ``solvers.session.SolveSession``."""
+
+    def __init__(self, prep):
+        from ...solvers.grasp import GraspObjective
+        from ...solvers.live import LMStepper
+        r = prep.request
+        self._measure = gs.measuring(prep.rig, mute=False)      # the artist watches the skin
+        self._measure.__enter__()
+        try:
+            obj = GraspObjective(r.rig, r.hand_faces, r.hand_bary, r.target_xyz, r.target_normals,
+                                 r.theta0, r.prior, r.weights, r.locked, r.length_unit)
+            self._lm = LMStepper(obj, max_iter=r.max_iter)
+        except Exception:
+            self._close()
+            raise
+        self.state, self.latest, self.result, self.error = "running", None, None, None
+
+    def _close(self):
+        if self._measure is not None:
+            self._measure.__exit__(None, None, None)
+            self._measure = None
+
+    def tick(self):
+        if self.state != "running":
+            return
+        try:
+            status = self._lm.iterate()
+        except ContactEditError as e:
+            self.error, self.state = e, "failed"
+            self._close()
+            return
+        self.latest = (self._lm.theta, self._lm.f, self._lm.iterations)
+        if status != "running":
+            self.result = self._lm.result()
+            self.state = "done"
+            self._close()
+
+    def poll(self):
+        return self.state, self.latest
+
+    def cancel(self):
+        self.state = "cancelled"
+        self._close()
+
+    def wait(self, timeout=None):
+        return self.state
+
+
 class CONTACTEDIT_OT_solve_grasp(bpy.types.Operator):
     """Pose the rig so its contact patches meet their paired object patches (Eq. 5.1)"""
     bl_idname = "contact_edit.solve_grasp"
@@ -34,6 +86,9 @@ class CONTACTEDIT_OT_solve_grasp(bpy.types.Operator):
                                        description="Comma-separated bones kept as they are (staged solves)"),
         "only_bones": StringProperty(name="Only Bones",
                                      description="Comma-separated bones to solve; every other bone is locked"),
+        "control_bones": StringProperty(name="Control Bones",
+                                        description="Comma-separated control bones to solve for a rig driven by "
+                                                    "constraints or drivers (empty: Rigify's finger FK controls)"),
         "use_panel_settings": BoolProperty(name="Use Panel Settings", default=False, options={"SKIP_SAVE"},
                                            description="Take solver, weights and prior from the Grasp panel"),
         "report_path": REPORT_PATH,
@@ -45,7 +100,8 @@ class CONTACTEDIT_OT_solve_grasp(bpy.types.Operator):
     @reports_errors
     def execute(self, context):
         prep = gs.prepare(context, self)
-        result = prep.request.solve()
+        with gs.measuring(prep.rig):
+            result = prep.request.solve()
         gs.finish(context, prep, result, self.report_path)
         self.report({"INFO"}, gs.summary(result, prep.prior_kind))
         return {"FINISHED"}
@@ -72,7 +128,11 @@ class CONTACTEDIT_OT_solve_grasp(bpy.types.Operator):
             self.report({"WARNING"}, str(e))
             return {"CANCELLED"}
         self._prepared = snapshot()        # what the re-projection wrote (kept if edited meanwhile)
-        self._session = SolveSession(self._prep.request.solve).start()
+        if gs.is_measured(self._prep.rig):
+            # Blender evaluates this rig: no worker thread; one LM iteration per timer tick
+            self._session = MeasuredSession(self._prep)
+        else:
+            self._session = SolveSession(self._prep.request.solve).start()
         wm = context.window_manager
         self._timer = wm.event_timer_add(0.1, window=context.window)
         wm.modal_handler_add(self)
@@ -109,6 +169,8 @@ class CONTACTEDIT_OT_solve_grasp(bpy.types.Operator):
             return self._abandon(context, "Solve cancelled; pose restored")
         if event.type != "TIMER":
             return {"PASS_THROUGH"}
+        if isinstance(self._session, MeasuredSession):
+            self._session.tick()
         state, latest = self._session.poll()
         if state == "running":
             if latest is not None:

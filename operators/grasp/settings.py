@@ -76,6 +76,9 @@ class ContactEditGraspSettings(bpy.types.PropertyGroup):
                                 description="Skinned mesh of the rig that carries the contact patches"),
         "target": PointerProperty(name="Object", type=bpy.types.Object, poll=_is_mesh,
                                   description="Object for Contacts from Pose"),
+        "live_solve": BoolProperty(name="Live Solve", default=False,
+                                   description="Re-solve the hand at every step while a paired patch is "
+                                               "dragged, rotated or bent (Esc puts the pose back)"),
         **solver_props(), **contact_props()}
 
 

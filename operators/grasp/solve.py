@@ -46,12 +46,32 @@ def resolve(context, arm_name, hand_name):
     return arm, hand
 
 
-def rig_of(arm, hand_obj, root=""):
-    """The numpy rig: skinned mesh, or a rigid-parts wrapper (make_wrapper).
-    ``root``: '' = first root bone, 'object' = the armature object, or a bone."""
+def rig_of(arm, hand_obj, root="", controls=""):
+    """The numpy rig: skinned mesh, a rigid-parts wrapper (make_wrapper), or
+    a production rig (Rigify, constraints, drivers) solved through its
+    control bones (``controls``: comma-separated names; default Rigify's
+    finger FK controls).  ``root``: '' = first root bone (for control rigs:
+    Rigify's hand control), 'object' = the armature object, or a bone."""
     if hand_obj.get("contact_edit_wrapper"):
         return bridge.rig_from_rigid_parts(arm, hand_obj)
+    names = [c.strip() for c in controls.split(",") if c.strip()]
+    if names or bridge.needs_controls(arm):
+        return bridge.control_rig_from_blender(arm, hand_obj, controls=names or None,
+                                               root=root or None)
     return bridge.rig_from_blender(arm, hand_obj, root=root or None)
+
+
+def measuring(rig, mute=True):
+    """Context for a solve on ``rig``: a control rig's depsgraph session
+    (the skin's modifiers muted unless ``mute`` is off, the controls
+    restored afterwards); nothing for numpy rigs."""
+    from contextlib import nullcontext
+    model = getattr(rig, "model", None)
+    return model.session(mute) if hasattr(model, "session") else nullcontext()
+
+
+def is_measured(rig):
+    return hasattr(getattr(rig, "model", None), "session")
 
 
 def _dof_set(rig, bones_csv):
@@ -94,7 +114,7 @@ def prepare(context, op):
     src = settings(context) if op.use_panel_settings else op
     opt = {k: getattr(src, k) for k in SOLVER_FIELDS}
     arm, hand_obj = resolve(context, op.armature, op.hand)
-    rig = rig_of(arm, hand_obj, op.root)
+    rig = rig_of(arm, hand_obj, op.root, getattr(op, "control_bones", ""))
     _refresh(op, hand_obj)
     obj, pairs = patches.contact_pairs(hand_obj)      # the paired patches on the skin
     hf, hb, q, m, w = gather(pairs, bridge.surface_mesh(obj))
@@ -151,6 +171,14 @@ def report(prep, result):
     from ...solvers import quality
     rep = result.summary()
     rep["prior"] = prep.prior_kind
+    model = getattr(prep.rig, "model", None)
+    if hasattr(model, "session"):
+        rep["forward_model"] = {"kind": "measured through the depsgraph", "controls": prep.rig.names,
+                                "dofs": prep.rig.n_dofs, "deform_units": len(model.units),
+                                "updates": model.updates, "ms_per_update": 1000.0 * model.cost(),
+                                "updates_per_gradient": 1 + len(getattr(model, "_colors", []) or [])}
+    else:
+        rep["forward_model"] = {"kind": "numpy kinematics", "dofs": prep.rig.n_dofs}
     rep["armature"] = prep.arm.name
     rep["object"] = prep.target.name
     rep["ferrari_canny"] = quality.grasp_quality(prep.request.target_xyz, prep.request.target_normals)

@@ -88,16 +88,19 @@ class CONTACTEDIT_OT_drag(OnePatch, bpy.types.Operator):
         self._before = snapshot.take()          # Esc puts back a re-projection done here
         try:
             obj = edit_object(self, context, "")
-            _members, core = patches.read_group(obj, patches.item_at(obj, self.index))
+            members, core = patches.read_group(obj, patches.item_at(obj, self.index))
             posed = PosedSurface(obj)
         except ContactEditError as e:
             snapshot.restore(self._before)
             self.report({"WARNING"}, str(e))
             return {"CANCELLED"}
+        from ..grasp import live
         self.object = obj.name
         self._interactive = True
         self._posed = posed
         self._state = DragState(core, posed)
+        self._members = [(m.uid, len(m.points)) for m in members]
+        self._live = live.start(context, obj, self._members)     # None unless Live Solve is on
         context.window_manager.modal_handler_add(self)
         context.workspace.status_text_set("Drag: move over the surface · click to confirm · Esc / right-click cancel")
         return {"RUNNING_MODAL"}
@@ -107,6 +110,8 @@ class CONTACTEDIT_OT_drag(OnePatch, bpy.types.Operator):
         obj = bpy.data.objects[self.object]
         if event.type in {"ESC", "RIGHTMOUSE"} and event.value == "PRESS":
             self._state.cancel()
+            if self._live is not None:
+                self._live.cancel()
             overlay.set_preview(None)
             context.workspace.status_text_set(None)
             context.area.tag_redraw()
@@ -122,6 +127,11 @@ class CONTACTEDIT_OT_drag(OnePatch, bpy.types.Operator):
                     return {"RUNNING_MODAL"}
                 overlay.set_preview(obj, f, b)
                 self.location = hit.world
+                if self._live is not None:
+                    try:
+                        self._live.update(self._members, f, b)
+                    except ContactEditError as e:
+                        context.workspace.status_text_set(f"Live solve: {e}")
                 context.area.tag_redraw()
             return {"RUNNING_MODAL"}
         if event.type in {"LEFTMOUSE", "RET"} and event.value in {"PRESS", "RELEASE"}:

@@ -72,6 +72,8 @@ def _push_undo_later(label):
     """One undo step once the dial has rested for 0.4 s (each step restarts
     the wait)."""
     def push():
+        from ..grasp import live
+        live.end_dial()
         _pending["undo"] = None
         try:
             bpy.ops.ed.undo_push(message=label)
@@ -89,9 +91,11 @@ def _through_operator(context, label, op, **props):
     """A dial step runs the operator a script would (EXEC, without its own
     undo step: one undo step is pushed once the dial rests); a failure is
     shown in the status bar, never a traceback."""
+    from ..grasp import live
     ob = context.active_object
     try:
         op("EXEC_DEFAULT", False, object=ob.name, index=-1, **props)
+        live.after_dial_step(context, ob)
         _push_undo_later(label)
     except (RuntimeError, AttributeError) as e:
         context.workspace.status_text_set(f"{label}: {str(e).removeprefix('Error: ').strip()}")

@@ -164,6 +164,7 @@ class CONTACTEDIT_PT_grasp(bpy.types.Panel):
         col.prop(s, "length_unit", text="Unit")
         col.prop(s, "prior")
         col.prop(s, "insert_keyframe", text="Keyframe")
+        col.prop(s, "live_solve")
         row = self.layout.row(align=True)
         row.operator("contact_edit.solve_grasp", icon="PLAY").use_panel_settings = True
         row.operator("contact_edit.reset_prior", text="", icon="LOOP_BACK")

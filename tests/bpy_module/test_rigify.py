@@ -2,6 +2,8 @@
 """Production rigs: a Rigify rig generated from Blender's human metarig with
 an automatically weighted hand mesh, solved through its control bones
 (the depsgraph measures the constraints, drivers and B-Bones)."""
+import json
+
 import numpy as np
 import pytest
 
@@ -121,3 +123,90 @@ def test_solve_through_the_controls_reaches_a_pose(loaded):
     V = X[np.array([list(p.vertices) for p in me.polygons])] if False else None
     Pb, _ = rig.skin(res.theta)
     assert np.abs(Pb - X).max() < 1e-5
+
+
+# ---------------------------------------------------------------- through the operators
+def _fingertips(rig_obj):
+    names = ("DEF-f_index.03.L", "DEF-f_middle.03.L", "DEF-f_ring.03.L", "DEF-thumb.03.L")
+    M = rig_obj.matrix_world
+    return np.array([list(M @ rig_obj.pose.bones[n].tail) for n in names])
+
+
+def _ball_under_curled_fingers(rig_obj):
+    """An ico-sphere that the curled fingertips touch (the rig is left curled)."""
+    rigify_scene.curl(rig_obj, 0.7)
+    bpy.context.view_layer.update()
+    tips = _fingertips(rig_obj)
+    c = tips.mean(axis=0)
+    r = float(np.linalg.norm(tips - c, axis=1).mean())
+    bpy.ops.mesh.primitive_ico_sphere_add(subdivisions=5, radius=r, location=tuple(c))
+    ball = bpy.context.active_object
+    ball.name = "Ball"
+    return ball
+
+
+def _contact_error(rig_obj, hand, rig, theta):
+    """Max distance between the control rig's skin and Blender's evaluated
+    mesh at every vertex, after writing theta (FK parity)."""
+    from contact_edit_ext.operators import bridge
+    bridge.set_pose(rig_obj, rig, theta)
+    bpy.context.view_layer.update()
+    return float(np.abs(rig.skin(theta)[0] - evaluated_world(hand)).max())
+
+
+def _mean_contact(rig_obj, hand, rig, theta):
+    from contact_edit_ext.contact_edit.pairing import gather
+    from contact_edit_ext.operators import bridge
+    from contact_edit_ext.operators.store import patches
+    obj, pairs = patches.contact_pairs(hand)
+    hf, hb, q, _, _ = gather(pairs, bridge.surface_mesh(obj))
+    with rig.model.session():
+        P, _ = rig.points(theta, hf, hb)
+    return float(np.linalg.norm(P - q, axis=1).mean())
+
+
+def test_contacts_from_pose_then_solve_keys_the_fk_controls(registered, loaded):
+    """The artist's loop on a Rigify rig: a rough pose, Contacts from Pose,
+    the fingers opened part way, Solve Grasp (LM through the depsgraph):
+    the contacts are met as well as in the rough pose, the keys land on the
+    FK and IK hand controls, and Blender's mesh matches the solver's."""
+    from contact_edit_ext.operators import bridge
+    from contact_edit_ext.operators.grasp import solve as gs
+    rig_obj, hand = loaded
+    ball = _ball_under_curled_fingers(rig_obj)
+    assert bpy.ops.contact_edit.contacts_from_pose(armature="rig", hand=hand.name, target=ball.name,
+                                                   distance=0.006, cutoff=0.02) == {"FINISHED"}
+    names = [it.name for it in hand.contact_edit.patches]
+    assert len(names) >= 3 and all(n.startswith("DEF-f_") for n in names)
+    rig = gs.rig_of(rig_obj, hand)
+    rough = _mean_contact(rig_obj, hand, rig, bridge.get_pose(rig_obj, rig))
+    rigify_scene.curl(rig_obj, 0.4)                               # the fingers opened part way
+    bpy.context.view_layer.update()
+    opened = _mean_contact(rig_obj, hand, rig, bridge.get_pose(rig_obj, rig))
+    tips0 = _fingertips(rig_obj)
+    r = bpy.ops.contact_edit.solve_grasp(armature="rig", hand=hand.name, method="LM", max_iter=25,
+                                         prior="CURRENT", insert_keyframe=True)
+    assert r == {"FINISHED"}
+    rep = json.loads(rig_obj["contact_edit_report"])
+    assert rep["forward_model"]["kind"] == "measured through the depsgraph"
+    assert rep["forward_model"]["updates_per_gradient"] <= rig.n_dofs // 2
+    assert opened > 1.5 * rough
+    assert rep["contact_distance"]["mean"] < 1.05 * rough
+    assert np.linalg.norm(_fingertips(rig_obj) - tips0, axis=1).max() > 0.005     # the fingers moved
+    keyed = _keyed_bones(rig_obj)
+    assert {"f_index.01.L", "f_index.02.L", "hand_ik.L"} <= keyed
+    assert not any(b.startswith(("DEF-", "ORG-", "MCH-")) for b in keyed)
+    assert _contact_error(rig_obj, hand, rig, bridge.get_pose(rig_obj, rig)) < 1e-5
+
+
+def _keyed_bones(obj):
+    """Bone names with keys (Blender 4.4+ layered actions: channelbags)."""
+    out = set()
+    act = obj.animation_data.action
+    if hasattr(act, "fcurves") and not hasattr(act, "layers"):
+        return {fc.data_path.split('"')[1] for fc in act.fcurves if fc.data_path.startswith("pose.bones")}
+    for layer in act.layers:
+        for strip in layer.strips:
+            for bag in strip.channelbags:
+                out |= {fc.data_path.split('"')[1] for fc in bag.fcurves if fc.data_path.startswith("pose.bones")}
+    return out
