@@ -79,13 +79,19 @@ class LMStepper:
             return self.status
         obj = self.obj
         r, J = self._rJ
-        JTJ = J.T @ J
         g = J.T @ r
+        # active set: a DOF at a bound that the gradient pushes outward stays there
+        span = np.maximum(obj.upper - obj.lower, 1e-12)
+        stuck = ((self.x <= obj.lower + 1e-9 * span) & (g > 0)) | ((self.x >= obj.upper - 1e-9 * span) & (g < 0))
+        free = np.flatnonzero(~stuck)
+        Jf = J[:, free]
+        JTJ = Jf.T @ Jf
         D = np.diag(np.maximum(np.diag(JTJ), 1e-12))
         self.iterations += 1
         for _ in range(8):
             try:
-                dx = -np.linalg.solve(JTJ + self.lam * D, g)
+                dx = np.zeros_like(self.x)
+                dx[free] = -np.linalg.solve(JTJ + self.lam * D, g[free])
             except np.linalg.LinAlgError:
                 self.lam *= 10.0
                 continue
