@@ -50,9 +50,62 @@ def run(rig, pairs, mug, theta0, prior, method, gradient, max_iter, locked=None,
     from contact_edit_ext.solvers import grasp
     hf, hb, q, m, w = gather(pairs, mug)
     wp = grasp.default_prior_weights(rig)
+    gradient = "analytic" if gradient == "-" else gradient        # derivative-free methods ignore it
     return grasp.solve(rig, hf, hb, q, m, theta0=theta0, prior=prior, locked=locked,
                        weights={"distance": w, "normal": w, "prior": wp}, method=method,
                        gradient=gradient, max_iter=max_iter, **kw)
+
+
+def drag_step(pairs, mug, name="index tip", step=0.001):
+    """The pairs with the named object patch moved ``step`` along its a_1 direction."""
+    from contact_edit_ext.contact_edit.geodesics import trace
+    out = []
+    for p in pairs:
+        if p.name == name:
+            q = p.obj.copy()
+            ax = q.axis
+            res = trace(mug, [ax.start_face], ax.start_bary[None], ax.start_dir[None], [step])
+            q.translate(res.faces[0], res.bary[0])
+            p = type(p)(p.name, p.hand, q, p.pairing, p.weight)
+        out.append(p)
+    return out
+
+
+def live_rows(rig, pairs, mug, ref, events=12):
+    """Live solve: a 1 mm drag step per event of the index-tip object patch;
+    per subset size the per-event re-solve time and the contact distance of
+    the full pair set after the last event, against a full SLSQP solve of
+    the same final contacts."""
+    from contact_edit_ext.contact_edit.pairing import gather
+    from contact_edit_ext.solvers import grasp
+    from contact_edit_ext.solvers.live import LiveSolver
+    states = [pairs]
+    for _ in range(events):
+        states.append(drag_step(states[-1], mug))
+    arrays = [gather(prs, mug) for prs in states[1:]]
+    groups = np.concatenate([np.full(len(p.pairing[0]), i) for i, p in enumerate(pairs)])
+    hf, hb, q, m, w = arrays[-1]
+    wp = grasp.default_prior_weights(rig)
+    full = grasp.solve(rig, hf, hb, q, m, theta0=ref.theta, prior=ref.theta,
+                       weights={"distance": w, "normal": w, "prior": wp}, method="LD_SLSQP", max_iter=3000)
+    d_full = np.linalg.norm(rig.points(full.theta, hf, hb)[0] - q, axis=1).mean()
+    rows = []
+    for max_pairs, its in ((None, 3), (800, 3), (400, 3), (400, 2), (200, 3)):
+        live = LiveSolver(rig, ref.theta, iterations=its, max_pairs=max_pairs)
+        times = []
+        for a in arrays:
+            t = time.perf_counter()
+            live.step(a[0], a[1], a[2], a[3], weights=a[4], groups=groups)
+            times.append(time.perf_counter() - t)
+        d = np.linalg.norm(rig.points(live.theta, hf, hb)[0] - q, axis=1).mean()
+        rows.append(f"| {'all' if max_pairs is None else max_pairs} | {its} | {np.median(times) * 1e3:.1f} | "
+                    f"{np.percentile(times, 95) * 1e3:.1f} | {d * 1e3:.3f} | {(d - d_full) * 1e3:+.3f} |")
+    head = [f"Live solve ({events} events of a 1 mm drag of the index-tip patch over the mug; budget 20 ms per "
+            f"re-solve; full SLSQP solve of the last contacts: mean contact distance {d_full * 1e3:.3f} mm, "
+            f"{full.time * 1e3:.0f} ms).", "",
+            "| pairs solved | LM iterations / event | median (ms) | 95th pct (ms) | mean contact distance, all "
+            "pairs (mm) | vs full solve (mm) |", "|---|---|---|---|---|---|"]
+    return "\n".join(head + rows)
 
 
 def median_time(fn, repeats):
@@ -82,16 +135,7 @@ def main(argv=None):
     start = stage1.theta
     # the drag: move the index tip's object patch 5 mm along its own axis direction
     ref = run(rig, pairs, mug, start, rest, "LD_SLSQP", "analytic", 2000)
-    dragged = []
-    for p in pairs:
-        if p.name == "index tip":
-            from contact_edit_ext.contact_edit.geodesics import trace
-            q = p.obj.copy()
-            ax = q.axis
-            res = trace(mug, [ax.start_face], ax.start_bary[None], ax.start_dir[None], [0.005])
-            q.translate(res.faces[0], res.bary[0])
-            p = type(p)(p.name, p.hand, q, p.pairing, p.weight)
-        dragged.append(p)
+    dragged = drag_step(pairs, mug, step=0.005)
     problems = {"rest": (pairs, start, rest), "drag": (dragged, ref.theta, ref.theta)}
     rows, results = [], {}
     for pname, (prs, th0, prior) in problems.items():
@@ -136,7 +180,7 @@ def main(argv=None):
              "Targets: rest solve <= 150 ms, drag re-solve <= 50 ms, relative gap <= 1e-6, >= 50x faster "
              "than MMA + forward differences to the same objective. Median of "
              f"{args.repeats} runs for the fast methods.", "", table, "", speed + "."]
-    text = "\n".join(lines)
+    text = "\n".join(lines) + "\n\n" + live_rows(rig, pairs, mug, ref)
     print(text)
     if args.write:
         from _report import write_block
