@@ -43,6 +43,44 @@ def stats(ts):
     return float(np.median(ts)), float(np.percentile(ts, 95))
 
 
+def live_drag(bpy, events):
+    """Per-event time of a drag of the mug's index-tip patch with Live Solve
+    on (the drag state's move, the pair update and the re-solve, the pose
+    written to the armature) on the default scene after its first solve."""
+    from contact_edit_ext.contact_edit.geodesics import trace
+    from contact_edit_ext.operators import bridge
+    from contact_edit_ext.operators.grasp import live
+    from contact_edit_ext.operators.grasp.settings import settings
+    from contact_edit_ext.operators.modal import DragState
+    from contact_edit_ext.operators.store import patches
+    from assets.contacts import default_mug_pairs
+    bpy.ops.wm.open_mainfile(filepath=str(ROOT / "assets" / "default_scene.blend"))
+    hand, mug = bpy.data.objects["CE_Hand"], bpy.data.objects["CE_Mug"]
+    patches.store_pairs(hand, mug, default_mug_pairs(bridge.surface_mesh(hand), bridge.surface_mesh(mug),
+                                                     mug.location))
+    bpy.ops.contact_edit.solve_grasp(armature="CE_HandRig", hand="CE_Hand")
+    s = settings(bpy.context)
+    s.rig, s.hand, s.live_solve = bpy.data.objects["CE_HandRig"], hand, True
+    i = next(k for k, it in enumerate(mug.contact_edit.patches) if "index" in it.name)
+    item = mug.contact_edit.patches[i]
+    members, core = patches.read_group(mug, item)
+    counts = [(m.uid, len(m.points)) for m in members]
+    sess = live.start(bpy.context, mug, counts)
+    ax = core.axis
+    L = 0.001 * np.arange(1, events + 1)
+    res = trace(core.mesh, np.repeat(ax.start_face, events), np.repeat(ax.start_bary[None], events, axis=0),
+                np.repeat(ax.start_dir[None], events, axis=0), L)
+    state = DragState(core, None)
+    total, solve = [], []
+    for f, b in zip(res.faces, res.bary):
+        t0 = time.perf_counter()
+        pf, pb = state.move(f, b)
+        sess.update(counts, pf, pb)
+        total.append(time.perf_counter() - t0)
+        solve.append(sess.stats()["time_s"])
+    return stats(total), stats(solve)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--voxel", type=float, default=0.00148, help="hand remesh voxel (m): ~50k faces")
@@ -133,6 +171,9 @@ def main(argv=None):
         overlay_geometry(bpy.context)
         ts.append(time.perf_counter() - t0)
     rows["overlay arrays on the posed surface (one redraw)"] = stats(ts)
+    rows["drag + live solve (default hand, mug index-tip patch, 1 mm per event; event total)"], solve_only = \
+        live_drag(bpy, args.events)
+    rows["  of which the live re-solve (LM, 400-pair subset)"] = solve_only
     lines = ["| event | median (ms) | 95th percentile (ms) | ratio to 16 ms |", "|---|---|---|---|"]
     for k, (med, p95) in rows.items():
         lines.append(f"| {k} | {med:.1f} | {p95:.1f} | {med / TARGET_MS:.2f} |")
