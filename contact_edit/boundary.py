@@ -17,25 +17,28 @@ densifies each loop with shortest vertex paths (Dijkstra) and fills by the
 loops' orientation (winding numbers, :mod:`.regions`): never past a loop.
 
 Operations (4.2.4): translation (the root's displacement transported to every
-boundary point of every loop by the Vector Heat Method, then traced),
-non-isometric deformation (``deform``, ``move_point``, ``scale``), "linear"
-interpolation S -> T (loops matched one to one, each pair resampled by arc
-length to equal counts), and making/breaking contacts over time
-(:class:`BoundaryTrack`).  Meshes only (needs connectivity).  Units: the
-mesh's; surface points (faces, bary).
+boundary point of every loop by the Vector Heat Method, then traced, in
+~1 h sub-steps along the root's shortest geodesic), non-isometric
+deformation (``deform``, ``move_point``, ``scale``), "linear" interpolation
+S -> T (exact at t = 0 and 1; loops matched one to one, resampled by arc
+length unless their counts agree), and making/breaking contacts over time
+(:class:`BoundaryTrack`).  The area is always what the loops' orientation
+bounds, and it holds the root: operations that would break this refuse
+(ContactEditError) instead of returning the complement.  Meshes only (needs
+connectivity).  Units: the mesh's; surface points (faces, bary).
 """
 import numpy as np
 from scipy.sparse.csgraph import dijkstra
 
 from . import args, tangent
 from .errors import ContactEditError
-from .geodesics import log_map, shoot, trace
+from .geodesics import log_map, trace
 from .loops import KINDS, NOISE, _default_root, boundary_loops, clean_area
 from .mesh import SurfaceMesh
-from .loop_ops import loop_length, loop_polylines, match_loops, parse_dict, transport_field
+from .loop_ops import area_root, grown_area, interpolate_points, parse_dict, slide
 from .models import ContactModel
-from .polyline import resample
-from .regions import area_faces, dense_loops, split
+from .paths import shortest_path
+from .regions import area_faces, dense_loops, region_area, split
 
 SCHEMA_VERSION = 2        # 2: several loops ("offsets", "kinds"); 1 (one loop) is still read
 MODEL = "Boundary"
@@ -183,11 +186,31 @@ class BoundaryPatch(ContactModel):
         if not faces.any():
             raise ContactEditError("The boundary loops enclose no area (each loop must have the area "
                                    "on its left, seen from outside the surface)")
+        if not self._holds_root(faces):
+            raise ContactEditError("The root lies outside the area its boundary loops bound (each loop "
+                                   "must have the area on its left seen from outside the surface, and "
+                                   "the root inside)")
         region = np.zeros(mesh.n_vertices, bool)
         region[mesh.F[faces].reshape(-1)] = True
         if cycles:
             region[np.concatenate(cycles)] = True
         return np.flatnonzero(region)
+
+    def _holds_root(self, faces):
+        """Is the root on an area face (its own, or one around its nearest vertex)?"""
+        if faces[self.root[0]]:
+            return True
+        rv = int(self.mesh.nearest_vertices([self.root[0]], self.root[1][None])[0])
+        offs, vf = self.mesh.vertex_faces
+        return bool(faces[vf[offs[rv]:offs[rv + 1]]].any())
+
+    def encloses_root(self):
+        """Do the loops bound an area (consistently oriented) that holds the root?"""
+        try:
+            self.region_vertices()
+        except ContactEditError:
+            return False
+        return True
 
     def reconstruct(self):
         """(faces, bary) of the area's vertices (one-hot barycentric)."""
@@ -232,44 +255,62 @@ class BoundaryPatch(ContactModel):
     def translate(self, face, bary):
         """Move the root to (face, bary): the displacement (a tangent vector at
         the root) is parallel-transported to every boundary point of every
-        loop by the Vector Heat Method (one solve, the mesh's holes capped:
-        :mod:`.loop_ops`) and traced from there (4.2.4 translation).
-        "mesh" loops stay where the mesh's holes are."""
+        loop by the Vector Heat Method (the mesh's holes capped) and traced
+        from there (4.2.4 translation), in sub-steps of ~1 h along the root's
+        shortest geodesic to the target (:func:`.loop_ops.slide`: one long
+        step mirrors the loops on a curved mesh).  "mesh" loops stay where
+        the mesh's holes are.  The translated loops must still bound an area
+        holding the root, of 1/3 to 3 times the area before (else finer
+        sub-steps are tried, then ContactEditError; the patch is left as
+        it was)."""
         mesh = self.mesh
+        h = mesh.mean_edge_length
         tf, tb = mesh.check_points([face], [bary])
-        r, th = self._radial(tf, tb)
-        if r[0] <= 1e-12 * mesh.mean_edge_length:
+        P = mesh.positions([self.root[0], tf[0]], np.vstack([self.root[1], tb]))
+        if np.linalg.norm(P[1] - P[0]) <= 1e-12 * h:
             return self
-        args.check_trace_lengths(mesh, r, f"Patch {self.name!r}")
+        path = shortest_path(mesh, self.root, (int(tf[0]), tb[0]))
+        args.check_trace_lengths(mesh, [path.length], f"Patch {self.name!r}")
         mv = self.moving()
+        new = self.copy()
+        new.root = (int(tf[0]), tb[0])
         if mv.any():
             faces, bary = self.faces[mv], self.bary[mv]
-            X = mesh.face_frames[0][self.root[0]]
-            _, _, disp = tangent.rotate(mesh, [self.root[0]], self.root[1][None], X[None], th)
-            rv = int(mesh.nearest_vertices([self.root[0]], self.root[1][None])[0])
-            # reach over the surface: pads on two fingers are joined through the hand
-            vec = transport_field(mesh, rv, mesh.nearest_vertices(faces, bary), disp[0],
-                                  self._reach(faces, bary))
-            f, b, d = tangent.project_direction(mesh, faces, bary, vec)
-            res = trace(mesh, f, b, d, np.full(len(f), r[0]))
-            self.faces[mv], self.bary[mv] = res.faces, res.bary
-        self.root = (int(tf[0]), tb[0])
+            reach = self._reach(faces, bary)     # pads on two fingers are joined through the hand
+            a0 = region_area(mesh, self.region_faces())
+            for fine in (1, 4):
+                new.faces[mv], new.bary[mv] = slide(mesh, path, faces, bary, reach, fine)
+                if new.encloses_root() and 1 / 3 <= region_area(mesh, new.region_faces()) / a0 <= 3:
+                    break
+            else:
+                raise ContactEditError(f"Translating patch {self.name!r} by {path.length / h:.3g} h turns "
+                                       f"its boundary loops inside out on this curved part of the mesh "
+                                       f"(a loop crosses itself or folds over): translate by shorter steps")
+        self.faces, self.bary, self.root = new.faces, new.bary, new.root
         return self
 
-    def deform(self, faces, bary, offsets=None, kinds=None):
+    def deform(self, faces, bary, offsets=None, kinds=None, root=None):
         """Non-isometric deformation: replace the loops by any surface points
         (``offsets`` delimits several loops; None: one loop; counts may
         change; ``kinds`` as :attr:`loop_kinds`, default the first "outer",
-        the others "inner").  Each loop must have the area on its left seen
-        from outside the surface, as :attr:`loops` returns them (a single
-        loop given clockwise encloses the rest of the surface).  Loops that
-        bound no area are refused and the patch is left as it was."""
+        the others "inner"; ``root``: a new root (face, bary), default the
+        current one).  The area is what the loops' orientation bounds: each
+        loop has it on its left seen from outside the surface, as
+        :attr:`loops` returns them (a single loop given clockwise encloses
+        the rest of the surface).  If the current root lies outside that
+        area a new one is picked in it (as in packing; a given ``root``
+        must lie inside).  Loops that bound no area are refused and the
+        patch is left as it was."""
         f, b = self.mesh.check_points(faces, bary)
         if len(f) < 3:
             raise ContactEditError("A boundary needs at least three points")
-        new = BoundaryPatch(self.mesh, f, b, self.root, self.name, self.step, _offsets(offsets, len(f)), kinds)
+        new = BoundaryPatch(self.mesh, f, b, self.root if root is None else root, self.name, self.step,
+                            _offsets(offsets, len(f)), kinds)
+        if root is None and not new.encloses_root():
+            new.root = area_root(new)               # the loops' own area (orientation), a root in it
         new.region_vertices()                       # refuse loops that bound nothing, before any change
         self.faces, self.bary, self.offsets, self.loop_kinds = new.faces, new.bary, new.offsets, new.loop_kinds
+        self.root = new.root
         return self
 
     def move_point(self, i, face, bary):
@@ -298,15 +339,20 @@ class BoundaryPatch(ContactModel):
 
     @staticmethod
     def interpolate(a, b, t, count=None, align=True):
-        """'Linear' interpolation S = a -> T = b (4.2.4): the loops are
-        matched one to one (with ``align``, by least squares on each loop's
-        centroid about the patch's centroid and its length; else by index),
-        each pair resampled by arc length to a common count (the larger of
-        the two; ``count``: the total over all loops, split by length), each
-        point and the root moved a fraction t along its geodesic S_i -> T_i.
-        With ``align`` (default) each T loop is cyclically shifted to the
-        best match (least squares about the centroids), for captures whose
-        loops start anywhere.  Different loop counts raise ContactEditError."""
+        """'Linear' interpolation S = a -> T = b (4.2.4), exact at t = 0 and 1
+        (copies of a and b).  The loops are matched one to one (with
+        ``align``, by least squares on each loop's centroid about the
+        patch's centroid and its length; else by index); two loops of the
+        same count keep their points' correspondence (a translated, scaled
+        or moved state), others are resampled by arc length to a common
+        count (the larger; ``count``: the total over all loops, split by
+        length); with ``align`` each T loop is cyclically shifted to the
+        best match (least squares about the centroids).  Every point moves
+        a fraction t along its geodesic S_i -> T_i, the root along its
+        shortest geodesic (:func:`.loop_ops.interpolate_points`); a root
+        that ends outside the intermediate area is picked again in it (as in
+        packing).  Different loop counts, or intermediate loops that bound
+        no area, raise ContactEditError."""
         if not (isinstance(a, BoundaryPatch) and isinstance(b, BoundaryPatch)):
             raise ContactEditError("Interpolation needs two BoundaryPatch states")
         if a.mesh is not b.mesh and a.mesh.fingerprint != b.mesh.fingerprint:
@@ -314,48 +360,22 @@ class BoundaryPatch(ContactModel):
         if a.n_loops != b.n_loops:
             raise ContactEditError(f"Interpolation needs the same number of boundary loops in both "
                                    f"states ({a.n_loops} vs {b.n_loops})")
-        mesh = a.mesh
         t = args.number("t", t)
-        pa, pb = loop_polylines(a), loop_polylines(b)
-        perm = match_loops(pa, pb, a.loop_kinds, b.loop_kinds) if align else np.arange(a.n_loops)
-        pb = [pb[j] for j in perm]
-        kinds = list(a.loop_kinds)
-        counts = [max(len(p), len(q)) for p, q in zip(pa, pb)]
         if count is not None:
             count = args.number("count", count, lo=3 * a.n_loops, hi=args.MAX_POINTS, integer=True)
-            lengths = np.array([loop_length(p) for p in pa])
-            counts = np.maximum(3, np.round(count * lengths / lengths.sum()).astype(int)).tolist()
-        SA, SB = [], []
-        for p, q, n in zip(pa, pb, counts):
-            A, B = resample(p, n, closed=True), resample(q, n, closed=True)
-            if align:
-                A0, B0 = A - A.mean(axis=0), B - B.mean(axis=0)
-                cost = [np.sum((A0 - np.roll(B0, -k, axis=0)) ** 2) for k in range(n)]
-                B = np.roll(B, -int(np.argmin(cost)), axis=0)
-            SA.append(A)
-            SB.append(B)
-        offsets = np.r_[0, np.cumsum(counts)]
-        sa = mesh.closest_points(np.vstack(SA))
-        sb_ = mesh.closest_points(np.vstack(SB))
+        align = args.flag("align", align)
         if t <= 0.0:
-            return BoundaryPatch(mesh, *sa, a.root, a.name, offsets=offsets, kinds=kinds)
+            return a.copy()
         if t >= 1.0:
-            return BoundaryPatch(mesh, *sb_, b.root, b.name, offsets=offsets, kinds=kinds)
-        F = np.concatenate([sa[0], [a.root[0]]])
-        B = np.vstack([sa[1], a.root[1][None]])
-        TF = np.concatenate([sb_[0], [b.root[0]]])
-        TB = np.vstack([sb_[1], b.root[1][None]])
-        P, Q = mesh.positions(F, B), mesh.positions(TF, TB)
-        still = np.linalg.norm(Q - P, axis=1) <= 1e-12 * mesh.mean_edge_length
-        chord = np.where(still[:, None], mesh.face_frames[0][F], Q - P)
-        f0, b0, d0 = tangent.project_direction(mesh, F, B, chord)
-        r, th, _ = shoot(mesh, f0, b0, d0, TF, TB)
-        r[still] = 0.0
-        f1, b1, d1 = tangent.rotate(mesh, f0, b0, d0, th)
-        res = trace(mesh, f1, b1, d1, t * r)
-        res.faces[still], res.bary[still] = F[still], B[still]
-        return BoundaryPatch(mesh, res.faces[:-1], res.bary[:-1], (res.faces[-1], res.bary[-1]), a.name,
-                             offsets=offsets, kinds=kinds)
+            return b.copy()
+        f, bb, root, offsets = interpolate_points(a, b, t, count, align)
+        mid = BoundaryPatch(a.mesh, f, bb, root, a.name, offsets=offsets, kinds=list(a.loop_kinds))
+        if not mid.encloses_root():                 # e.g. two rings' roots: the middle is in the hole
+            mid.root = area_root(mid)
+        if not mid.encloses_root():
+            raise ContactEditError(f"The interpolated boundary loops at t = {t:.3g} do not bound an area "
+                                   f"holding the root (they fold over on this part of the mesh)")
+        return mid
 
     def grown(self, u):
         """The area made at fraction u in [0, 1] — contact making/breaking
@@ -373,28 +393,7 @@ class BoundaryPatch(ContactModel):
             r, th = self._radial(self.faces, self.bary)
             out.faces, out.bary = self._exp_root(u * r, th)
             return out
-        return self._grown_area(u)
-
-    def _grown_area(self, u):
-        mesh = self.mesh
-        area = np.zeros(mesh.n_vertices, bool)
-        area[self.region_vertices()] = True
-        sub = np.flatnonzero(area)
-        rv = int(mesh.nearest_vertices([self.root[0]], self.root[1][None])[0])
-        if not area[rv]:
-            raise ContactEditError("The root lies outside the area: it cannot grow from there")
-        pos = np.full(mesh.n_vertices, -1, np.int64)
-        pos[sub] = np.arange(len(sub))
-        d = dijkstra(mesh.edge_graph[sub][:, sub], directed=False, indices=int(pos[rv]))
-        d = np.where(np.isfinite(d), d, np.inf)
-        reach = float(d[np.isfinite(d)].max())
-        mask = np.zeros(mesh.n_vertices, bool)
-        mask[sub[d <= u * reach]] = True
-        offs, vf = mesh.vertex_faces
-        star = vf[offs[rv]:offs[rv + 1]]
-        star = star[area[mesh.F[star]].all(axis=1)]
-        mask[mesh.F[star].reshape(-1)] = True
-        return BoundaryPatch._from_mask(mesh, mask, self.step, self.root, self.name, 0.0)
+        return grown_area(self, u)
 
     # ------------------------------------------------------------ persistence
     def to_dict(self):

@@ -208,3 +208,9 @@ def _solve(w, ncomp, left, right, kk, anchor):
 def area_faces(mesh, cycles, anchor_face=None):
     """Boolean (m,) faces of winding >= 1 (the area the cycles enclose)."""
     return winding(mesh, cycles, anchor_face) >= 1
+
+
+def region_area(mesh, faces):
+    """Surface area (mesh units²) of the faces in the boolean mask ``faces``."""
+    from .loops import face_areas
+    return float(face_areas(mesh)[faces].sum())

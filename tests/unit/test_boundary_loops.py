@@ -205,8 +205,10 @@ def test_deform_with_several_loops_and_loops_that_bound_nothing(holed_grid):
     p.deform(np.r_[outer[0], inner[0]], np.vstack([outer[1], inner[1]]), offsets=[0, 48, 96])
     r = np.linalg.norm(holed_grid.V[p.region_vertices(), :2] - [0.5, 0.5], axis=1)
     assert p.n_loops == 2 and r.min() > 0.12 and r.max() < 0.43
-    # the root may sit in a hole of the new area; one loop given clockwise encloses the rest
-    assert not p.region_faces()[p.root[0]]
+    # the old root sat in the new area's hole: a new one is picked inside; one loop
+    # given clockwise encloses the rest
+    assert p.region_faces()[p.root[0]]
+    assert 0.15 < np.linalg.norm(holed_grid.positions([p.root[0]], p.root[1][None])[0, :2] - 0.5) < 0.4
     p2 = BoundaryPatch.fit(holed_grid, np.linalg.norm(holed_grid.V[:, :2] - [0.5, 0.5], axis=1) < 0.3)
     n_in = len(p2.region_vertices())
     p2.deform(*holed_grid.closest_points(circle(0.3)[::-1]))
@@ -271,3 +273,76 @@ def test_loops_persist_and_malformed_dicts_raise(holed_grid):
     for i, x in enumerate(bad):
         with pytest.raises(ContactEditError):
             BoundaryPatch.from_dict(x, holed_grid)
+
+
+@pytest.fixture(scope="module")
+def sphere():
+    from surfaces import icosphere
+    return SurfaceMesh(*icosphere(4))
+
+
+def _unit(m):
+    return m.V / np.linalg.norm(m.V, axis=1)[:, None]
+
+
+def test_far_translation_on_a_sphere_slides_instead_of_mirroring(sphere, monkeypatch):
+    """A cap moved past a quarter great circle (pi R / 2): one long step of
+    parallel geodesics mirrored the loop and returned the complement (a
+    29-vertex area gave 494 of 500 vertices on the fuzz corpus); sub-steps
+    along the root's path keep its size and put it around the target."""
+    from contact_edit_ext.contact_edit import loop_ops
+    U = _unit(sphere)
+    p = BoundaryPatch.fit(sphere, U[:, 2] > np.cos(0.35))
+    n0 = len(p.region_vertices())
+    for ang in (1.0, 2.2):                        # 13 h and 29 h of travel
+        tgt = np.array([np.sin(ang), 0.0, np.cos(ang)])
+        q = p.copy().translate(*point(sphere, tgt))
+        rv = q.region_vertices()
+        assert abs(len(rv) - n0) <= 0.1 * n0
+        assert np.arccos(np.clip(U[rv] @ tgt, -1, 1)).max() < 0.35 + 0.05
+        assert q.region_faces()[q.root[0]]
+    # the guard: with one long step the loop is mirrored; refused, patch unchanged
+    monkeypatch.setattr(loop_ops, "TRANSLATE_STEP", 1e6)
+    q = p.copy()
+    with pytest.raises(ContactEditError, match="inside out"):
+        q.translate(*point(sphere, [np.sin(2.2), 0.0, np.cos(2.2)]))
+    assert np.array_equal(q.faces, p.faces) and q.root[0] == p.root[0]
+
+
+def test_interpolation_is_exact_at_the_ends_and_keeps_correspondence(holed_grid):
+    V = holed_grid.V
+    disk = lambda c, r: np.linalg.norm(V[:, :2] - c, axis=1) < r      # noqa: E731
+    a = BoundaryPatch.fit(holed_grid, disk([0.4, 0.5], 0.25))
+    b = BoundaryPatch.fit(holed_grid, disk([0.4, 0.3], 0.3))
+    assert a.count != b.count
+    for t, ref in ((0.0, a), (-0.5, a), (1.0, b), (1.5, b)):
+        e = BoundaryPatch.interpolate(a, b, t)
+        assert e is not ref and np.array_equal(e.faces, ref.faces) and np.array_equal(e.bary, ref.bary)
+        assert np.array_equal(e.offsets, ref.offsets) and e.root[0] == ref.root[0]
+    # same counts (a translated state): each point moves half-way along its own geodesic
+    shift = np.array([0.0, -0.2, 0.0])
+    c = a.copy().translate(*point(holed_grid, root_xyz(a) + shift))
+    mid = BoundaryPatch.interpolate(a, c, 0.5)
+    d = holed_grid.positions(mid.faces, mid.bary) - holed_grid.positions(a.faces, a.bary)
+    assert mid.count == a.count and np.abs(d - shift / 2).max() < 1e-6
+    assert iou(region_mask(mid), disk([0.4, 0.4], 0.25)) >= 0.9
+
+
+def test_deform_the_area_is_the_loops_side_holding_the_root(sphere):
+    """A loop elsewhere on a closed mesh gives that loop's inside with a root
+    picked there, never the complement; a clockwise loop gives the rest of the
+    surface (which holds the old root); a given root outside is refused."""
+    U = _unit(sphere)
+    p = BoundaryPatch.fit(sphere, U[:, 2] > np.cos(0.35))
+    side = U[:, 0] > np.cos(0.4)
+    q = BoundaryPatch.fit(sphere, side)
+    (f, b), = q.loops
+    x = p.copy().deform(f, b)
+    assert iou(region_mask(x), side) >= 0.95 and U[x.region_vertices(), 0].min() > 0.85
+    assert x.region_faces()[x.root[0]]
+    y = p.copy().deform(f[::-1], b[::-1])
+    assert iou(region_mask(y), ~side) >= 0.95 and y.root[0] == p.root[0]
+    z = p.copy()
+    with pytest.raises(ContactEditError, match="root lies outside"):
+        z.deform(f, b, root=p.root)
+    assert np.array_equal(z.faces, p.faces)
