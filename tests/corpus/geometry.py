@@ -5,7 +5,8 @@ procedurally (seeded) so no public scan is needed.
 * :func:`coarse_bumpy` - a few thousand irregular faces, strong curvature;
 * :func:`genus` - a plate with ``g`` holes (a genus-g sculpture), marching cubes;
 * :func:`wrapper_hand` - the voxel wrapper of a multi-part hand (capsule
-  phalanges that almost touch), marching cubes.
+  palm, four three-phalanx fingers and a thumb whose parts almost touch;
+  adjacent fingers 0.06 apart), marching cubes, ~12k faces.
 
 Each returns float64 (n,3) vertices and int64 (m,3) faces of a closed,
 consistently oriented manifold that ``SurfaceMesh`` accepts.  Units: about
@@ -125,7 +126,7 @@ def hand_parts(gap=0.15):
     parts = [(np.array([-1.5, 0, 0.]), np.array([1.5, 0, 0.]), 1.2),
              (np.array([-1.5, 2.0, 0.]), np.array([1.5, 2.0, 0.]), 1.2)]
     for i, x in enumerate((-1.8, -0.6, 0.6, 1.8)):
-        y = 3.4 + gap
+        y = 3.1 + gap                  # the palm's top is at y ~3.2: the fingers almost touch it
         for L in (1.6, 1.1, 0.9):
             parts.append((np.array([x, y + 0.45, 0.]), np.array([x, y + L - 0.45, 0.]), 0.45))
             y += L + gap
@@ -139,7 +140,8 @@ def hand_parts(gap=0.15):
 
 def wrapper_hand(cell=0.18, offset=0.12, gap=0.15):
     """The voxel wrapper of :func:`hand_parts`: the union of the parts
-    grown by ``offset`` (so the gaps close), remeshed at ``cell``."""
+    grown by ``offset`` (so the gaps between the parts close and the hand
+    is one piece), remeshed at ``cell``."""
     parts = hand_parts(gap)
 
     def sdf(P):
