@@ -210,3 +210,39 @@ def _keyed_bones(obj):
             for bag in strip.channelbags:
                 out |= {fc.data_path.split('"')[1] for fc in bag.fcurves if fc.data_path.startswith("pose.bones")}
     return out
+
+
+def test_a_transferred_patch_is_met_through_the_controls(registered, loaded):
+    """Paint a patch on the posed index fingertip, transfer it onto the ball
+    with two points, open the hand, Solve Grasp: the fingertip comes back to
+    the ball through the FK controls."""
+    from contact_edit_ext.operators import bridge
+    from contact_edit_ext.operators.bridge.surfaces import PosedSurface
+    from contact_edit_ext.operators.grasp import solve as gs
+    rig_obj, hand = loaded
+    ball = _ball_under_curled_fingers(rig_obj)
+    c = np.array(ball.location)
+    V = evaluated_world(hand)
+    tip = np.array(rig_obj.matrix_world @ rig_obj.pose.bones["DEF-f_index.03.L"].tail)
+    head = np.array(rig_obj.matrix_world @ rig_obj.pose.bones["DEF-f_index.03.L"].head)
+    near = np.flatnonzero(np.linalg.norm(V - (0.6 * tip + 0.4 * head), axis=1) < 0.012)
+    pad = V[near[np.argmin(np.linalg.norm(V[near] - c, axis=1))]]           # facing the ball
+    along = (tip - head) / np.linalg.norm(tip - head)
+    ps = PosedSurface(hand)
+    stroke = ps.world(*ps.closest([pad - 0.002 * along, pad + 0.002 * along]))
+    assert bpy.ops.contact_edit.paint(object=hand.name, stroke=[{"name": "", "co": tuple(p)} for p in stroke],
+                                      radius=0.003, spacing=0.0006) == {"FINISHED"}
+    r = ball.dimensions[0] / 2
+    on_ball = [c + r * (p - c) / np.linalg.norm(p - c) for p in stroke]
+    assert bpy.ops.contact_edit.transfer(object=hand.name, target=ball.name, start=tuple(on_ball[0]),
+                                         toward=tuple(on_ball[1])) == {"FINISHED"}
+    assert hand.contact_edit.patches[0].paired_object == ball
+    rigify_scene.curl(rig_obj, 0.3)
+    bpy.context.view_layer.update()
+    rig = gs.rig_of(rig_obj, hand)
+    opened = _mean_contact(rig_obj, hand, rig, bridge.get_pose(rig_obj, rig))
+    assert bpy.ops.contact_edit.solve_grasp(armature="rig", hand=hand.name, method="LM", max_iter=25,
+                                            prior="CURRENT") == {"FINISHED"}
+    solved = json.loads(rig_obj["contact_edit_report"])["contact_distance"]["mean"]
+    assert opened > 0.008 and solved < 0.1 * opened and solved < 0.003      # the prior (the opened pose) pulls back
+    assert _contact_error(rig_obj, hand, rig, bridge.get_pose(rig_obj, rig)) < 1e-5
