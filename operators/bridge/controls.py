@@ -73,7 +73,7 @@ def rigify_controls(arm_obj, deform):
     fingers, root, moves = [], None, False
     for name in deform:
         base = name[4:] if name.startswith("DEF-") else name
-        if base.startswith(("f_", "thumb")) and base in pose and not pose[base].constraints:
+        if base.startswith(("f_", "thumb")) and base in pose:
             fingers.append(base)
         if base.startswith("hand.") and root is None:
             side = base[len("hand"):]

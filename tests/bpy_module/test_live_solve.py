@@ -112,3 +112,28 @@ def test_live_solve_off_or_unpaired_does_nothing(scene):
     settings(bpy.context).live_solve = True
     # a patch that is not paired with the hand: no session (a status message, never an error)
     assert live.start(bpy.context, mug, [(99999, 10)]) is None
+
+
+def test_the_hand_follows_when_its_own_patch_is_dragged(scene):
+    """A paired patch on the hand dragged over the (posed) skin: the pairs'
+    hand points change and the re-solve moves the pose."""
+    from contact_edit_ext.operators.bridge.surfaces import PosedSurface
+    arm, hand, mug = scene
+    settings(bpy.context).live_solve = True
+    i = next(k for k, it in enumerate(hand.contact_edit.patches) if it.paired_object is mug and "index" in it.name)
+    item = hand.contact_edit.patches[i]
+    members, core = patches.read_group(hand, item)
+    sess = live.start(bpy.context, hand, [(m.uid, len(m.points)) for m in members])
+    assert sess is not None
+    before = bridge.get_pose(arm, sess.rig)
+    ps = PosedSurface(hand)
+    state = DragState(core, ps)
+    ax = core.axis
+    res = trace(core.mesh, [ax.start_face] * 4, np.repeat(ax.start_bary[None], 4, axis=0),
+                np.repeat(-ax.start_dir[None], 4, axis=0), 0.001 * np.arange(1, 5))
+    for f, b in zip(res.faces, res.bary):
+        pf, pb = state.move(f, b)
+        sess.update([(item.uid, len(item.points))], pf, pb)
+    assert np.abs(bridge.get_pose(arm, sess.rig) - before).max() > 1e-3
+    sess.cancel()
+    assert np.abs(bridge.get_pose(arm, sess.rig) - before).max() < 1e-6

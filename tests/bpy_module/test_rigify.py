@@ -246,3 +246,18 @@ def test_a_transferred_patch_is_met_through_the_controls(registered, loaded):
     solved = json.loads(rig_obj["contact_edit_report"])["contact_distance"]["mean"]
     assert opened > 0.008 and solved < 0.1 * opened and solved < 0.003      # the prior (the opened pose) pulls back
     assert _contact_error(rig_obj, hand, rig, bridge.get_pose(rig_obj, rig)) < 1e-5
+
+
+def test_an_overridden_control_is_named(loaded):
+    """A control whose rotation a constraint overrides cannot be solved:
+    the message names the bone (the scene is left as it was)."""
+    rig_obj, hand = loaded
+    pb = rig_obj.pose.bones["f_index.02.L"]
+    c = pb.constraints.new("COPY_ROTATION")
+    c.target, c.subtarget = rig_obj, "f_middle.02.L"
+    rig = controls.control_rig_from_blender(rig_obj, hand)
+    before = [tuple(b.rotation_euler) for b in rig_obj.pose.bones]
+    with pytest.raises(Exception, match=r"Bone f_index\.02\.L: its rotation [XYZ] does not move the skin"):
+        with rig.model.session():
+            rig.model.pattern(rig.rest_theta)
+    assert [tuple(b.rotation_euler) for b in rig_obj.pose.bones] == before
