@@ -101,6 +101,88 @@ class Binding:
         return Q.reshape(B, 9), q
 
 
+def unit_normal_jacobian(M, JM):
+    """Unit normals U = M/|M| (n, 3) and their Jacobian (n, D, 3) from the
+    unnormalised normals M and their Jacobian JM."""
+    nrm = np.linalg.norm(M, axis=1)
+    U = M / nrm[:, None]
+    JU = (JM - U[:, None, :] * (JM * U[:, None, :]).sum(axis=2)[:, :, None]) / nrm[:, None, None]
+    return U, JU
+
+
+class SkinnedRig:
+    """What every rig shares (:class:`~.rig.Rig`, :class:`~.units.UnitRig`):
+    the DOF bookkeeping and the binding of rest-skin points.  Needs
+    ``names``, ``dofs``, ``D``, ``loc0``/``rot0``/``scale0`` (B, 3), the rest
+    skin ``X``/``N``/``W``/``faces`` and a ``skin(theta, binding)``."""
+
+    @property
+    def n_dofs(self):
+        return self.D
+
+    def dof_names(self):
+        return [d.name for d in self.dofs]
+
+    def check_theta(self, theta):
+        try:
+            theta = np.asarray(theta, float).reshape(-1)
+        except (TypeError, ValueError):
+            raise ContactEditError(f"Pose vector must be {self.D} numbers, got {theta!r:.40}") from None
+        if theta.shape != (self.D,):
+            raise ContactEditError(f"Pose vector has {theta.size} values, the rig has {self.D} DOFs")
+        if not np.isfinite(theta).all():
+            raise ContactEditError("Pose vector contains NaN or infinite values")
+        return theta
+
+    def channels(self, theta):
+        """(loc, rot, scale) pose channels (B, 3) for theta."""
+        loc, rot = self.loc0.copy(), self.rot0.copy()
+        for d, v in zip(self.dofs, theta):
+            (loc if d.kind == "loc" else rot)[d.bone, d.axis] = v
+        return loc, rot, self.scale0
+
+    def binding(self, faces, bary):
+        """:class:`Binding` of surface points (faces, bary) of the rest mesh,
+        by barycentric interpolation of positions, normals and weights (exact
+        for positions, LBS being linear)."""
+        if self.faces is None:
+            raise ContactEditError("This rig has no skin faces; bind points by vertex instead")
+        faces, bary = _check_points(faces, bary, len(self.faces), "hand mesh")
+        idx = self.faces[faces]
+        return Binding(np.einsum("nc,ncd->nd", bary, self.X[idx]), np.einsum("nc,ncd->nd", bary, self.N[idx]),
+                       np.einsum("nc,ncb->nb", bary, self.W[idx]))
+
+    def vertex_binding(self, vertices=None):
+        """:class:`Binding` of skin vertices (default: all)."""
+        v = slice(None) if vertices is None else np.asarray(vertices, np.int64)
+        return Binding(self.X[v], self.N[v], self.W[v])
+
+    def _all_vertices(self):
+        if getattr(self, "_vb", None) is None:
+            self._vb = self.vertex_binding()
+        return self._vb
+
+    def pose(self, theta):
+        """(V, N) of all skin vertices at theta, world space."""
+        return self.skin(theta)
+
+    def points(self, theta, faces, bary):
+        """(xyz, normals) of surface points (faces, bary) at theta."""
+        return self.skin(theta, self.binding(faces, bary))
+
+    def dof_index(self, bone_names):
+        """Indices of the DOFs of the named bones (for locking)."""
+        want = set(bone_names)
+        missing = want - set(self.names)
+        if missing:
+            raise ContactEditError(f"The rig has no bone named {sorted(missing)[0]!r}")
+        return np.array([k for k, d in enumerate(self.dofs) if self.names[d.bone] in want], np.int64)
+
+    def bounding_size(self):
+        """Diagonal of the rest skin's bounding box (scene units)."""
+        return float(np.linalg.norm(self.X.max(axis=0) - self.X.min(axis=0)))
+
+
 def per_bone(K, X, N):
     """Y (n,B,3) = K_b applied to X, R (n,B,3) = K_b's linear part on N."""
     B = len(K)

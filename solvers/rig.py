@@ -23,7 +23,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from ..contact_edit.errors import ContactEditError
-from .binding import Binding, _check_points, per_bone  # noqa: F401  (re-exported)
+from .binding import Binding, SkinnedRig, _check_points, per_bone, unit_normal_jacobian  # noqa: F401
 
 AXES = "XYZ"
 
@@ -96,7 +96,7 @@ class Skeleton:
         return Rig(*self.values(), arm_world, X, N, weights, faces=faces)
 
 
-class Rig:
+class Rig(SkinnedRig):
     """Bones, DOFs, bounds and LBS skin of an articulated character.
 
     Parameters (all numpy):
@@ -179,32 +179,6 @@ class Rig:
         if not np.isfinite(self.rest_theta).all():
             raise ContactEditError("The rig's rest_theta contains NaN or infinite values")
 
-    # ------------------------------------------------------------ basics
-    @property
-    def n_dofs(self):
-        return self.D
-
-    def dof_names(self):
-        return [d.name for d in self.dofs]
-
-    def check_theta(self, theta):
-        try:
-            theta = np.asarray(theta, float).reshape(-1)
-        except (TypeError, ValueError):
-            raise ContactEditError(f"Pose vector must be {self.D} numbers, got {theta!r:.40}") from None
-        if theta.shape != (self.D,):
-            raise ContactEditError(f"Pose vector has {theta.size} values, the rig has {self.D} DOFs")
-        if not np.isfinite(theta).all():
-            raise ContactEditError("Pose vector contains NaN or infinite values")
-        return theta
-
-    def channels(self, theta):
-        """(loc, rot, scale) pose channels (B, 3) for theta."""
-        loc, rot = self.loc0.copy(), self.rot0.copy()
-        for d, v in zip(self.dofs, theta):
-            (loc if d.kind == "loc" else rot)[d.bone, d.axis] = v
-        return loc, rot, self.scale0
-
     # ------------------------------------------------------------ FK
     def _fk(self, theta, with_generators=False):
         """Pose matrices (B, 4, 4) and, optionally, the world-space generator
@@ -247,24 +221,6 @@ class Rig:
         return K, gens
 
     # ------------------------------------------------------------ skinning
-    def binding(self, faces, bary):
-        """:class:`Binding` of surface points (faces, bary) of the rest mesh,
-        by barycentric interpolation of positions, normals and weights (exact
-        for positions, LBS being linear)."""
-        if self.faces is None:
-            raise ContactEditError("This rig has no skin faces; bind points by vertex instead")
-        faces, bary = _check_points(faces, bary, len(self.faces), "hand mesh")
-        idx = self.faces[faces]
-        X = np.einsum("nc,ncd->nd", bary, self.X[idx])
-        N = np.einsum("nc,ncd->nd", bary, self.N[idx])
-        W = np.einsum("nc,ncb->nb", bary, self.W[idx])
-        return Binding(X, N, W)
-
-    def vertex_binding(self, vertices=None):
-        """:class:`Binding` of skin vertices (default: all)."""
-        v = slice(None) if vertices is None else np.asarray(vertices, np.int64)
-        return Binding(self.X[v], self.N[v], self.W[v])
-
     _per_bone = staticmethod(per_bone)
 
     def _forward(self, theta, bnd, with_generators=False):
@@ -286,19 +242,6 @@ class Rig:
             binding = self._all_vertices()
         *_, P, M = self._forward(theta, binding)
         return P, M / np.linalg.norm(M, axis=1, keepdims=True)
-
-    def _all_vertices(self):
-        if getattr(self, "_vb", None) is None:
-            self._vb = self.vertex_binding()
-        return self._vb
-
-    def pose(self, theta):
-        """(V, N) of all skin vertices at theta, world space."""
-        return self.skin(theta)
-
-    def points(self, theta, faces, bary):
-        """(xyz, normals) of surface points (faces, bary) at theta."""
-        return self.skin(theta, self.binding(faces, bary))
 
     def skin_vjp(self, theta, bnd, loss_grad):
         """Value and gradient of a loss of the posed points.
@@ -338,22 +281,8 @@ class Rig:
         LT = L.transpose(0, 2, 1)
         JP = (Yk @ LT + Sk.T[:, :, None] * t[:, None, :]).transpose(1, 0, 2)    # (n,D,3)
         JM = (Rk @ LT).transpose(1, 0, 2)
-        nrm = np.linalg.norm(M, axis=1)
-        U = M / nrm[:, None]
-        JU = (JM - U[:, None, :] * (JM * U[:, None, :]).sum(axis=2)[:, :, None]) / nrm[:, None, None]
+        U, JU = unit_normal_jacobian(M, JM)
         return P, U, JP, JU
-
-    def dof_index(self, bone_names):
-        """Indices of the DOFs of the named bones (for locking)."""
-        want = set(bone_names)
-        missing = want - set(self.names)
-        if missing:
-            raise ContactEditError(f"The rig has no bone named {sorted(missing)[0]!r}")
-        return np.array([k for k, d in enumerate(self.dofs) if self.names[d.bone] in want], np.int64)
-
-    def bounding_size(self):
-        """Diagonal of the rest skin's bounding box (scene units)."""
-        return float(np.linalg.norm(self.X.max(axis=0) - self.X.min(axis=0)))
 
     def dominant_bone(self):
         """Index of the bone with the largest weight, per skin vertex."""

@@ -21,7 +21,7 @@ theta holds radians for rotations and scene units for locations.
 import numpy as np
 
 from ..contact_edit.errors import ContactEditError
-from .rig import Binding
+from .binding import SkinnedRig, unit_normal_jacobian
 
 
 def joint_weights(y_over_length, segments):
@@ -33,7 +33,7 @@ def joint_weights(y_over_length, segments):
     return k, np.clip(pre - k, 0.0, 1.0)
 
 
-class UnitRig:
+class UnitRig(SkinnedRig):
     """An LBS skin over deform units posed by control DOFs.
 
     Parameters: ``names`` control bone names, ``dofs`` (list of
@@ -72,40 +72,6 @@ class UnitRig:
         self._unit_bone = np.array([self.deform_names.index(b) for b in ub], np.int64)
         self.faces = None if faces is None else np.asarray(faces, np.int64)
 
-    # ------------------------------------------------------------ basics
-    @property
-    def n_dofs(self):
-        return self.D
-
-    def dof_names(self):
-        return [d.name for d in self.dofs]
-
-    def check_theta(self, theta):
-        theta = np.asarray(theta, float).reshape(-1)
-        if theta.shape != (self.D,):
-            raise ContactEditError(f"Pose vector has {theta.size} values, the rig has {self.D} DOFs")
-        if not np.isfinite(theta).all():
-            raise ContactEditError("Pose vector contains NaN or infinite values")
-        return theta
-
-    def channels(self, theta):
-        """(loc, rot, scale) channels (B, 3) of the control bones for theta."""
-        loc, rot = self.loc0.copy(), self.rot0.copy()
-        for d, v in zip(self.dofs, self.check_theta(theta)):
-            (loc if d.kind == "loc" else rot)[d.bone, d.axis] = v
-        return loc, rot, self.scale0
-
-    def dof_index(self, bone_names):
-        """Indices of the DOFs of the named control bones (for locking)."""
-        want = set(bone_names)
-        missing = want - set(self.names)
-        if missing:
-            raise ContactEditError(f"The rig has no control bone named {sorted(missing)[0]!r}")
-        return np.array([k for k, d in enumerate(self.dofs) if self.names[d.bone] in want], np.int64)
-
-    def bounding_size(self):
-        return float(np.linalg.norm(self.X.max(axis=0) - self.X.min(axis=0)))
-
     def dominant_bone(self):
         """Index into ``deform_names`` of the deform bone with the largest
         weight (its joints summed), per skin vertex."""
@@ -113,56 +79,19 @@ class UnitRig:
         np.add.at(per_bone.T, self._unit_bone, self.W.T)
         return np.argmax(per_bone, axis=1)
 
-    # ------------------------------------------------------------ binding
-    def binding(self, faces, bary):
-        """:class:`~.rig.Binding` of rest-mesh surface points (exact for
-        positions: the skin is linear in the weights)."""
-        if self.faces is None:
-            raise ContactEditError("This rig has no skin faces; bind points by vertex instead")
-        faces = np.asarray(faces, np.int64)
-        bary = np.asarray(bary, float)
-        if len(faces) and (faces.min() < 0 or faces.max() >= len(self.faces)):
-            raise ContactEditError("A contact point refers to a face the hand mesh does not have")
-        idx = self.faces[faces]
-        return Binding(np.einsum("nc,ncd->nd", bary, self.X[idx]),
-                       np.einsum("nc,ncd->nd", bary, self.N[idx]),
-                       np.einsum("nc,ncb->nb", bary, self.W[idx]))
-
-    def vertex_binding(self, vertices=None):
-        v = slice(None) if vertices is None else np.asarray(vertices, np.int64)
-        return Binding(self.X[v], self.N[v], self.W[v])
-
     # ------------------------------------------------------------ skinning
     @staticmethod
     def _apply(bnd, K):
         """Posed positions P and unnormalized normals M of a binding."""
-        if bnd.dense:
-            Ls = K[:, :3, :3].transpose(0, 2, 1).reshape(-1, 3)
-            return bnd.WX @ Ls + bnd.W @ K[:, :3, 3], bnd.WN @ Ls
-        YR = np.empty_like(bnd.XNe)
-        T = np.zeros((6, 6))
-        for b, s0, s1 in zip(bnd.present, bnd.starts, bnd.ends):
-            LT = K[b, :3, :3].T
-            T[:3, :3] = LT
-            T[3:, 3:] = LT
-            np.matmul(bnd.XNe[s0:s1], T, out=YR[s0:s1])
-            YR[s0:s1, :3] += K[b, :3, 3]
-        PM = bnd.S @ YR
-        return PM[:, :3], PM[:, 3:]
+        return bnd.pose(K)[1:]
 
     def skin(self, theta, binding=None):
         """Posed world positions and unit normals of bound points (default:
         all skin vertices)."""
         if binding is None:
-            binding = self.vertex_binding()
+            binding = self._all_vertices()
         P, M = self._apply(binding, self.model.matrices(self.check_theta(theta)))
         return P, M / np.linalg.norm(M, axis=1, keepdims=True)
-
-    def pose(self, theta):
-        return self.skin(theta)
-
-    def points(self, theta, faces, bary):
-        return self.skin(theta, self.binding(faces, bary))
 
     def _dense(self, bnd):
         if not bnd.dense:
@@ -198,9 +127,7 @@ class UnitRig:
         dLs = dK[:, :, :3, :3].transpose(1, 3, 0, 2).reshape(3 * Un, 3 * D)    # [(u,j), (k,i)]
         JP = (bnd.WX @ dLs).reshape(-1, D, 3) + np.einsum("nu,kui->nki", bnd.W, dK[:, :, :3, 3])
         JM = (bnd.WN @ dLs).reshape(-1, D, 3)
-        nrm = np.linalg.norm(M, axis=1)
-        U = M / nrm[:, None]
-        JU = (JM - U[:, None, :] * (JM * U[:, None, :]).sum(axis=2)[:, :, None]) / nrm[:, None, None]
+        U, JU = unit_normal_jacobian(M, JM)
         return P, U, JP, JU
 
 

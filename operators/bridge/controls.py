@@ -25,9 +25,8 @@ from ...contact_edit.errors import ContactEditError
 from ...solvers.rig import AXES, Dof
 from ...solvers.units import UnitRig, joint_weights, normalize_weights
 from .mesh import mesh_triangles, transform
-from .rig import _euler_channels, _limits, _rest_size, _weights, check_skin
+from .rig import _euler_channels, _limits, _rest_size, _weights, check_skin, write_channels
 
-EULER = {"XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX"}
 PREFIXES = ("DEF-", "ORG-", "MCH-", "VIS-")
 
 
@@ -128,20 +127,9 @@ class MeasuredPose:
         return loc, rot
 
     def write(self, theta):
-        import mathutils
         loc, rot = self.channels(theta)
         for b, name in enumerate(self.names):
-            pb = self.arm.pose.bones[name]
-            pb.location = loc[b]
-            if pb.rotation_mode in EULER:
-                pb.rotation_euler = rot[b]
-            else:
-                q = mathutils.Euler(rot[b], "XYZ").to_quaternion()
-                if pb.rotation_mode == "QUATERNION":
-                    pb.rotation_quaternion = q
-                else:
-                    ax, ang = q.to_axis_angle()
-                    pb.rotation_axis_angle = (ang, *ax)
+            write_channels(self.arm.pose.bones[name], loc[b], rot[b])
 
     def _evaluate(self, theta):
         import bpy

@@ -247,20 +247,25 @@ def _owner(arm_obj, name):
 def set_pose(arm_obj, rig, theta):
     """Write theta to the pose bones (locations, Euler angles; quaternion and
     axis-angle bones converted from their XYZ Euler DOFs)."""
-    import mathutils
     loc, rot, _ = rig.channels(rig.check_theta(theta))
     for b, name in enumerate(rig.names):
-        pb = _owner(arm_obj, name)
-        pb.location = loc[b]
-        if pb.rotation_mode in EULER:
-            pb.rotation_euler = rot[b]
+        write_channels(_owner(arm_obj, name), loc[b], rot[b])
+
+
+def write_channels(pb, loc, rot):
+    """Location and rotation (XYZ Euler for quaternion / axis-angle
+    channels) of one pose bone (or object)."""
+    import mathutils
+    pb.location = loc
+    if pb.rotation_mode in EULER:
+        pb.rotation_euler = rot
+    else:
+        q = mathutils.Euler(rot, "XYZ").to_quaternion()
+        if pb.rotation_mode == "QUATERNION":
+            pb.rotation_quaternion = q
         else:
-            q = mathutils.Euler(rot[b], "XYZ").to_quaternion()
-            if pb.rotation_mode == "QUATERNION":
-                pb.rotation_quaternion = q
-            else:
-                ax, ang = q.to_axis_angle()
-                pb.rotation_axis_angle = (ang, *ax)
+            ax, ang = q.to_axis_angle()
+            pb.rotation_axis_angle = (ang, *ax)
 
 
 def get_pose(arm_obj, rig):

@@ -35,6 +35,30 @@ def save_state(path, state):
     os.replace(path + ".tmp", path)
 
 
+def default_scene(pairs=False):
+    """Replace the scene by the default one (assets/build.py, run in this
+    Blender with the installed add-on enabled); with ``pairs`` the default
+    mug pairs are stored on the hand and the mug.  Returns the pairs (or None)."""
+    import importlib
+    import addon_utils
+    addon_utils.enable(MOD, default_set=True)
+    from extpath import load_extension
+    load_extension()
+    from contact_edit_ext import contact_edit as core
+    from contact_edit_ext.operators import bridge
+    from assets import build
+    from assets.contacts import default_mug_pairs
+    for ob in list(bpy.data.objects):
+        bpy.data.objects.remove(ob)
+    build.build_scene(bpy, core)
+    if not pairs:
+        return None
+    hand, mug = bpy.data.objects["CE_Hand"], bpy.data.objects["CE_Mug"]
+    found = default_mug_pairs(bridge.surface_mesh(hand), bridge.surface_mesh(mug), mug.location)
+    importlib.import_module(MOD + ".operators.store.patches").store_pairs(hand, mug, found)
+    return found
+
+
 # ---------------------------------------------------------------- screen <-> world
 def to_screen(P):
     """World points -> X11 screen pixels (origin top-left; the window sits

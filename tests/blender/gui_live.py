@@ -17,7 +17,6 @@ import pathlib
 import sys
 import time
 
-import addon_utils
 import bpy
 import numpy as np
 
@@ -25,8 +24,8 @@ ROOT = pathlib.Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "scripts"))
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
-from gui_common import (MOD, WAIT, Runner, addon_key, look_along, modal_running, set_tool,  # noqa: E402
-                        state_path, to_screen)
+from gui_common import (MOD, WAIT, Runner, addon_key, default_scene, look_along, modal_running,  # noqa: E402
+                        set_tool, state_path, to_screen)
 
 STATE = state_path("/tmp/ce_gui_live.json")
 CTX = {}
@@ -66,19 +65,9 @@ def a1_and_path(steps=8, step=0.0015):
 
 
 def setup():
-    addon_utils.enable(MOD, default_set=True)
-    from extpath import load_extension
-    load_extension()
-    from contact_edit_ext import contact_edit as core
-    from contact_edit_ext.operators import bridge
-    from assets import build
-    from assets.contacts import default_mug_pairs
-    for ob in list(bpy.data.objects):
-        bpy.data.objects.remove(ob)
-    build.build_scene(bpy, core)
-    hand, mug = bpy.data.objects["CE_Hand"], bpy.data.objects["CE_Mug"]
-    pairs = default_mug_pairs(bridge.surface_mesh(hand), bridge.surface_mesh(mug), mug.location)
-    mod("store.patches").store_pairs(hand, mug, pairs)
+    default_scene(pairs=True)
+    hand = bpy.data.objects["CE_Hand"]
+    mug = bpy.data.objects["CE_Mug"]
     assert bpy.ops.contact_edit.solve_grasp(armature="CE_HandRig", hand="CE_Hand") == {"FINISHED"}
     s = mod("grasp.settings").settings(bpy.context)
     s.rig, s.hand, s.live_solve = bpy.data.objects["CE_HandRig"], hand, True

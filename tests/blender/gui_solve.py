@@ -13,17 +13,14 @@ import pathlib
 import sys
 import time
 
-import addon_utils
 import bpy
-import numpy as np
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "scripts"))
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
-from gui_common import save_state, state_path, view3d  # noqa: E402
+from gui_common import default_scene, save_state, state_path, view3d  # noqa: E402
 STATE = state_path("/tmp/ce_gui_state.json")
-mod = "bl_ext.user_default.contact_edit"
 S = {"phase": "setup", "samples": [], "log": []}
 
 
@@ -46,21 +43,7 @@ def modal_running():
 
 
 def setup():
-    addon_utils.enable(mod, default_set=True)
-    import importlib
-    patches = importlib.import_module(mod + ".operators.store.patches")
-    from extpath import load_extension
-    load_extension()
-    from contact_edit_ext import contact_edit as core
-    from contact_edit_ext.operators import bridge
-    from assets import build
-    from assets.contacts import default_mug_pairs
-    for ob in list(bpy.data.objects):
-        bpy.data.objects.remove(ob)
-    build.build_scene(bpy, core)
-    hand, mug = bpy.data.objects["CE_Hand"], bpy.data.objects["CE_Mug"]
-    pairs = default_mug_pairs(bridge.surface_mesh(hand), bridge.surface_mesh(mug), mug.location)
-    patches.store_pairs(hand, mug, pairs)
+    pairs = default_scene(pairs=True)
     win, area, region = view3d()
     r3d = area.spaces.active.region_3d
     r3d.view_location = (0.0, 0.09, -0.09)
