@@ -33,6 +33,31 @@ def _bools(name, value, n):
     return a.astype(bool)
 
 
+TOWARD_TOL_H = 1e-6      # a shot toward ``toward`` is accepted when it hits it this close (in h)
+
+
+def _toward_direction(mesh, sf, sb, tf, tb):
+    """Start direction (faces, bary, dirs; one row) of the geodesic from the
+    start point (sf, sb) toward (tf, tb): the exact Newton shot (to 1e-9 h)
+    when it converges to TOWARD_TOL_H; else the first leg of the robust
+    shortest path (a target in a saddle's shadow); else the chord projected
+    into the tangent plane.  Exact to the shot's precision, so a transfer of
+    a patch onto itself toward a point on its own start geodesic keeps its
+    direction to ~1e-9 rad (a looser acceptance let 2e-6 rad through, which
+    the axis walk amplified past a vertex to 0.36 h)."""
+    h = mesh.mean_edge_length
+    ps, pt = mesh.positions(sf, sb)[0], mesh.positions(tf, tb)[0]
+    f0, b0, d0 = tangent.project_direction(mesh, sf, sb, (pt - ps)[None])
+    _, th, err = shoot(mesh, f0, b0, d0, tf, tb)
+    if err[0] <= TOWARD_TOL_H * h:
+        return tangent.rotate(mesh, f0, b0, d0, th)
+    try:
+        pf, pb, pd = shortest_path(mesh, (int(sf[0]), sb[0]), (int(tf[0]), tb[0])).start_dir
+    except ContactEditError:
+        return f0, b0, d0
+    return np.array([pf]), np.asarray(pb, float)[None], np.asarray(pd, float)[None]
+
+
 class AEPatch(ContactModel):
     """An Axis-Embedded contact patch on a :class:`SurfaceMesh`."""
     MODEL = MODEL
@@ -222,11 +247,7 @@ class AEPatch(ContactModel):
         ps, pt = target.positions(sf, sb)[0], target.positions(tf, tb)[0]
         if np.linalg.norm(pt - ps) <= 1e-9 * h:
             raise ContactEditError("Transfer needs two different clicks: start point and direction")
-        # direction: initial direction of the geodesic start -> toward
-        f0, b0, d0 = tangent.project_direction(target, sf, sb, (pt - ps)[None])
-        r, th, err = shoot(target, f0, b0, d0, tf, tb)
-        if err[0] < 1e-3 * max(np.linalg.norm(pt - ps), h):
-            f0, b0, d0 = tangent.rotate(target, f0, b0, d0, th)
+        f0, b0, d0 = _toward_direction(target, sf, sb, tf, tb)
         ax = self.axis.copy(mesh=target, start_face=int(f0[0]), start_bary=b0[0], start_dir=d0[0],
                             lengths=self.axis.lengths * float(axis_scale),
                             turning=-self.axis.turning if mirror else self.axis.turning.copy())

@@ -279,7 +279,7 @@ def shoot(mesh, src_faces, src_bary, ref_dirs, dst_faces, dst_bary, r0=None, the
 
 # ---------------------------------------------------------------- logmap
 def log_map(mesh, src_face, src_bary, ref_dir, faces, bary, refine=True, local=None,
-            radius=None):
+            radius=None, return_error=False):
     """Logarithmic map from one surface point: (r, theta) of target surface points.
 
     theta is relative to ``ref_dir`` (a tangent direction at the source).  The
@@ -287,6 +287,14 @@ def log_map(mesh, src_face, src_bary, ref_dir, faces, bary, refine=True, local=N
     point; ``refine=True`` polishes it by Newton shooting so that
     exp(log p) = p to ~1e-9 h.  The VHM runs on a local submesh (``local``, or
     one built with ``radius``, default: reach every target + 4 h).
+
+    A target the first shot misses by more than 1e-6 h is shot again from the
+    chord guess and from a fan of start angles about the best guess, keeping
+    the best.  Some targets have no straightest geodesic from the source (a
+    saddle vertex's shadow on a coarse mesh): ``return_error=True`` returns
+    ``(r, theta, err)`` with ``err`` (k,) the miss of exp(r, theta) in h
+    (measured by tracing, also with ``refine=False``), so callers can flag or
+    reroute them (``paths.shortest_path`` gives the bent, exact path).
     """
     faces, bary = surface_points(mesh, faces, bary, "targets")
     f0, b0 = surface_point(mesh, (src_face, src_bary), "source")
@@ -303,11 +311,47 @@ def log_map(mesh, src_face, src_bary, ref_dir, faces, bary, refine=True, local=N
             radius = 2.0 * float(d.max(initial=0.0)) + 4.0 * mesh.mean_edge_length
         local = LocalSurface(mesh, [v], radius)
     r, th = _vhm_guess(mesh, local, v, sf, sb, ref, faces, bary)
+    return_error = args.flag("return_error", return_error)
+    k = len(faces)
+    src = (np.repeat(sf, k), np.repeat(sb, k, axis=0), np.repeat(ref, k, axis=0))
+    h = mesh.mean_edge_length
     if refine:
-        k = len(faces)
-        r, th, _ = shoot(mesh, np.repeat(sf, k), np.repeat(sb, k, axis=0), np.repeat(ref, k, axis=0),
-                         faces, bary, r, th)
+        r, th, err = shoot(mesh, *src, faces, bary, r, th)
+        r, th, err = _retry_misses(mesh, src, faces, bary, r, th, err)
+    elif return_error:
+        f, b, d = tangent.rotate(mesh, *src, th)
+        res = trace(mesh, f, b, d, r)
+        err = np.linalg.norm(mesh.positions(res.faces, res.bary) - mesh.positions(faces, bary), axis=1)
+    if return_error:
+        return r, th, err / h
     return r, th
+
+
+RETRY_H = 1e-6                                   # shots missing by more than this (in h) are retried
+FAN = np.array([-0.3, -0.1, -0.03, 0.03, 0.1, 0.3])   # fan of start-angle offsets (radians)
+
+
+def _retry_misses(mesh, src, faces, bary, r, th, err):
+    """Shoot the targets missed by > RETRY_H h again, from the chord guess
+    (r0=theta0=None) and from the fan FAN about the best angle; keep the best
+    shot per target.  Vectorised: one shoot call per guess."""
+    h = mesh.mean_edge_length
+    miss = np.flatnonzero(err > RETRY_H * h)
+    if not len(miss):
+        return r, th, err
+    best_r, best_th = r[miss], th[miss]          # the fan turns about the first shot's best
+    for a in [None] + list(FAN):
+        sub = tuple(x[miss] for x in src)
+        r0, t0 = (None, None) if a is None else (best_r, best_th + a)
+        rr, tt, ee = shoot(mesh, *sub, faces[miss], bary[miss], r0, t0)
+        better = ee < err[miss]
+        idx = miss[better]
+        r[idx], th[idx], err[idx] = rr[better], tt[better], ee[better]
+        keep = err[miss] > RETRY_H * h
+        miss, best_r, best_th = miss[keep], best_r[keep], best_th[keep]
+        if not len(miss):
+            break
+    return r, th, err
 
 
 def _vhm_guess(mesh, local, v, sf, sb, ref, faces, bary):

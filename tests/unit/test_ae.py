@@ -222,3 +222,31 @@ def test_bad_input_raises_and_changes_nothing(plane):
     two = SurfaceMesh(np.vstack([V, V2]), np.vstack([F, F + len(V)]))
     with pytest.raises(ContactEditError, match="separate pieces"):
         AEPatch.from_points(two, [0, len(F)], [[1 / 3] * 3] * 2)
+
+
+def test_self_transfer_along_own_direction_is_identity():
+    """Regression (fuzz transfer.self 36): transfer onto the patch's own mesh
+    at its own a_1, toward the point 1.5 h along its own start direction,
+    must give the same points.  The 1.5 h trace passes exactly through the
+    axis's vertex joint, where the Newton shot stalls at 3.5e-6 h; the old
+    acceptance (1e-3 h) took its 2.4e-6 rad error and the walk past the
+    vertex turned it into 0.36 h.  Now: exact shot or the robust path's start."""
+    import pathlib
+    import sys
+    sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
+    from fuzz import inputs
+    m = inputs.mesh("small_bumpy")
+    f, b = inputs.patch_points(m, 18)
+    p = AEPatch.from_points(m, f, b)
+    h = m.mean_edge_length
+    assert (p.axis.turning != 0).any()          # the axis bends at a vertex joint
+    f0, b0, d0 = tangent.project_direction(m, [p.axis.start_face], p.axis.start_bary[None],
+                                           p.start_direction()[None])
+    res = trace(m, f0, b0, d0, [1.5 * h])
+    q = p.transfer(m, (p.axis.start_face, p.axis.start_bary), (int(res.faces[0]), res.bary[0]),
+                   mirror=False)
+    A, B = p.reconstruct(), q.reconstruct()
+    assert np.linalg.norm(m.positions(*A) - m.positions(*B), axis=1).max() < 1e-9 * h
+    ang = tangent.signed_angle(m, [p.axis.start_face], p.axis.start_bary[None], p.axis.start_dir[None],
+                               [q.axis.start_face], q.axis.start_dir[None])
+    assert abs(ang[0]) < 1e-9

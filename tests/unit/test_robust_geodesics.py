@@ -181,3 +181,33 @@ def test_bad_arguments_are_refused(sphere_patch):
     # nothing was changed by the refused calls
     assert np.array_equal(q.axis.turning, p.axis.turning)
     assert q.axis.start_face == p.axis.start_face
+
+
+def test_log_map_reports_its_misses(genus4):
+    """log_map(refine=True) used to drop shoot's miss: on the genus-4 plate
+    some targets (a saddle's shadow) end ~1 h away without a word.  With
+    ``return_error=True`` every miss is reported, in h, and equals the miss
+    measured by tracing (r, theta) independently; the rest hit to 1e-6 h."""
+    from contact_edit_ext.contact_edit import log_map
+    m = genus4
+    h = m.mean_edge_length
+    rng = np.random.default_rng(0)
+    reported = 0
+    for _ in range(3):
+        sf = int(rng.integers(m.n_faces))
+        sb = rng.dirichlet([1, 1, 1])
+        P = m.positions([sf], sb[None])[0]
+        near = np.flatnonzero(np.linalg.norm(m.V - P, axis=1) < 5 * h)
+        tf, tb = m.vertex_points(near)
+        ref = tangent.project_direction(m, [sf], sb[None], m.face_frames[0][[sf]])[2][0]
+        r, th, err = log_map(m, sf, sb, ref, tf, tb, return_error=True)
+        r2, th2 = log_map(m, sf, sb, ref, tf, tb)           # the old signature still works
+        assert np.array_equal(r, r2) and np.array_equal(th, th2)
+        k = len(tf)
+        f, b, d = tangent.rotate(m, np.repeat([sf], k), np.repeat(sb[None], k, 0), np.repeat(ref[None], k, 0), th)
+        res = trace(m, f, b, d, r)
+        true = np.linalg.norm(m.positions(res.faces, res.bary) - m.positions(tf, tb), axis=1) / h
+        assert np.abs(true - err).max() < 1e-9          # no silent miss: err is the real miss
+        assert (err < 1e-6).mean() > 0.8
+        reported += int((err > 0.05).sum())
+    assert reported > 0                                  # the corpus does have shadow targets
