@@ -1,0 +1,160 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Simulation settings, objects and the ground plane of the MuJoCo scene.
+
+World space, scene units = metres, kilograms, seconds, radians; MuJoCo's
+world frame is the scene's world frame (Z up, gravity along -Z).
+
+Objects are convex hulls for now (:func:`~.hulls.bounded_hull` of their
+vertices); the convex decomposition of non-convex objects (mug handle,
+scissors; CoACD, cached on the object) is a later slice.
+"""
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+from ...contact_edit.errors import ContactEditError
+from .hulls import bounded_hull, hull_volume
+
+# collision filter bits: hand geoms never touch each other (the skin hulls of
+# neighbouring bones overlap), everything else collides with everything
+HAND_CONTYPE, HAND_CONAFFINITY = 2, 1
+WORLD_CONTYPE, WORLD_CONAFFINITY = 1, 3
+
+
+@dataclass
+class SimSettings:
+    """Everything the model builder exposes (SI units: m, kg, s, rad, N).
+
+    Defaults are first guesses; the ones "that hold a mug" are tuned with the
+    hold test (a later slice).  DESIGN.md: elliptic cones with condim 4 held
+    grasps that pyramidal cones dropped.
+
+    * ``timestep`` s, ``gravity`` m/s^2 (world), ``integrator`` a
+      ``mujoco.mjtIntegrator`` value (implicitfast: implicit in damping);
+    * ``friction`` (sliding, torsional, rolling) per geom, ``condim`` 1/3/4/6,
+      ``cone`` 'elliptic' or 'pyramidal';
+    * ``kp``/``kv`` position-actuator gains per rotation DOF (N m/rad,
+      N m s/rad) and per location DOF (``kp_slide``/``kv_slide``: N/m, N s/m);
+      ``damping`` (N m s/rad) and ``armature`` (kg m^2) per DOF joint;
+    * the floating base: ``base_kp``/``base_kv`` (slides, N/m, N s/m),
+      ``base_kp_rot``/``base_kv_rot`` (hinges), ``base_armature`` (kg for the
+      slides, kg m^2 for the hinges);
+    * ``hand_density`` kg/m^3 of the hand hulls, ``density`` default kg/m^3
+      of objects, ``gravcomp`` (0..1) gravity compensation of the hand bodies;
+    * ``max_hull_vertices`` per collider, ``split_ratio`` (see ``hulls``);
+    * ``ground_height`` m of a horizontal plane (None: no plane).
+    """
+    timestep: float = 0.002
+    gravity: tuple = (0.0, 0.0, -9.81)
+    integrator: int = int(mujoco.mjtIntegrator.mjINT_IMPLICITFAST)
+    friction: tuple = (1.0, 0.005, 0.0001)
+    condim: int = 4
+    cone: str = "elliptic"
+    kp: float = 2.0
+    kv: float = 0.03
+    kp_slide: float = 200.0
+    kv_slide: float = 5.0
+    damping: float = 0.0
+    armature: float = 1e-4
+    base_kp: float = 2000.0
+    base_kv: float = 100.0
+    base_kp_rot: float = 50.0
+    base_kv_rot: float = 2.0
+    base_armature: float = 0.01
+    hand_density: float = 1000.0
+    density: float = 500.0
+    gravcomp: float = 1.0
+    max_hull_vertices: int = 64
+    split_ratio: float = 3.0
+    ground_height: float = None
+
+    def check(self):
+        if not (self.timestep > 0 and np.isfinite(self.timestep)):
+            raise ContactEditError(f"Simulation timestep must be > 0 s, got {self.timestep!r}")
+        if self.condim not in (1, 3, 4, 6):
+            raise ContactEditError(f"Contact condim must be 1, 3, 4 or 6, got {self.condim!r}")
+        if self.cone not in ("elliptic", "pyramidal"):
+            raise ContactEditError(f"Friction cone must be 'elliptic' or 'pyramidal', got {self.cone!r}")
+        if len(self.friction) != 3 or min(self.friction) < 0:
+            raise ContactEditError("Friction needs three values >= 0 (sliding, torsional, rolling)")
+        if self.max_hull_vertices < 4:
+            raise ContactEditError("A collision hull needs at least 4 vertices")
+        return self
+
+    def apply(self, spec):
+        """Global options on an MjSpec."""
+        spec.option.timestep = self.timestep
+        spec.option.gravity = np.asarray(self.gravity, float)
+        spec.option.integrator = self.integrator
+        spec.option.cone = (mujoco.mjtCone.mjCONE_ELLIPTIC if self.cone == "elliptic"
+                            else mujoco.mjtCone.mjCONE_PYRAMIDAL)
+
+    def contact(self, geom, hand):
+        """Friction, condim and collision filter on one geom."""
+        geom.friction = np.asarray(self.friction, float)
+        geom.condim = self.condim
+        geom.contype, geom.conaffinity = ((HAND_CONTYPE, HAND_CONAFFINITY) if hand
+                                          else (WORLD_CONTYPE, WORLD_CONAFFINITY))
+
+
+@dataclass
+class SimObject:
+    """A rigid object from plain arrays: ``V`` (n, 3) world-space vertices at
+    its current pose, ``F`` (m, 3) triangles (unused for now: the collider
+    is the convex hull of V), ``density`` kg/m^3 (None: the settings'
+    default), ``static`` True for a fixed body (a table box) instead of a
+    free one."""
+    name: str
+    V: np.ndarray
+    F: np.ndarray = None
+    density: float = None
+    static: bool = False
+    extra: dict = field(default_factory=dict)
+
+
+def add_mesh_geom(spec, body, name, V, F, settings, hand, density=None, pos=None):
+    """A mesh asset ``name`` with vertices V (in ``body``'s frame, or
+    relative to ``pos``) and a geom of it on ``body``."""
+    mesh = spec.add_mesh(name=name)
+    mesh.uservert = np.asarray(V, float).ravel().tolist()
+    mesh.userface = np.asarray(F, np.int64).ravel().tolist()
+    geom = body.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_MESH, meshname=name)
+    if pos is not None:
+        geom.pos = np.asarray(pos, float)
+    if density is not None:
+        geom.density = float(density)
+    settings.contact(geom, hand)
+    return geom
+
+
+def add_object(spec, obj, settings):
+    """Add one :class:`SimObject`: a free body at the centroid of its hull
+    vertices with world-aligned axes (a static body for ``static``), its hull
+    as a mesh geom of density ``obj.density``.  MuJoCo computes mass
+    (= hull volume x density) and inertia from the mesh.  Returns (body,
+    hull volume m^3)."""
+    V = np.asarray(obj.V, float)
+    if V.ndim != 2 or V.shape[1] != 3 or not np.isfinite(V).all():
+        raise ContactEditError(f"Object {obj.name!r} needs finite (n, 3) vertices")
+    hull = bounded_hull(V, max(settings.max_hull_vertices, 4))
+    if hull is None:
+        raise ContactEditError(f"Object {obj.name!r} spans no volume: it cannot be simulated")
+    HV, HF = hull
+    c = HV.mean(axis=0)
+    density = settings.density if obj.density is None else obj.density
+    if not density > 0:
+        raise ContactEditError(f"Object {obj.name!r} needs a density > 0 kg/m^3, got {density!r}")
+    body = spec.worldbody.add_body(name=obj.name, pos=c)
+    if not obj.static:
+        body.add_freejoint(name=f"{obj.name}.free")
+    add_mesh_geom(spec, body, f"{obj.name}.hull", HV - c, HF, settings, hand=False, density=density)
+    return body, hull_volume(HV, HF)
+
+
+def add_ground(spec, settings):
+    """An infinite horizontal plane at ``settings.ground_height`` (world Z)."""
+    geom = spec.worldbody.add_geom(name="ground", type=mujoco.mjtGeom.mjGEOM_PLANE,
+                                   size=[0.0, 0.0, 1.0], pos=[0.0, 0.0, float(settings.ground_height)])
+    settings.contact(geom, hand=False)
+    return geom
