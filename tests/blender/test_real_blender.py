@@ -77,11 +77,18 @@ def test_installed_extension_transfers_in_real_blender(version, chroot_zip, tmp_
 def test_grasp_solves_in_real_blender(version, chroot_zip, tmp_path):
     """The default scene built by assets/build.py inside Blender, the default
     contacts paired with the mug, and contact_edit.solve_grasp run as a batch
-    job; FK parity against Blender's own armature deform."""
+    job; FK parity against Blender's own armature deform.  Then the wrist
+    stage once more with method LM (mujoco.minimize, the bundled mujoco-core:
+    the chroots have no pip packages) from the rest pose: it must reach
+    SLSQP's wrist objective."""
     root, env = _install(version, chroot_zip, tmp_path)
     out = _background(root, env, "grasp_in_blender.py")
     assert out["blender"].startswith(version)
     assert "/ext/.local/" in out["nlopt"]                      # the bundled wheel
+    mj = out["mujoco"]
+    assert mj["version"] == "4.0.1"
+    for f in (mj["file"], mj["minimize"], mj["rollout"]):
+        assert "/ext/.local/" in f, f                          # the bundled mujoco-core wheel
     assert out["scene"]["CE_Hand"]["genus"] == 0 and out["scene"]["CE_Mug"]["genus"] == 1
     assert out["ops"] == [["FINISHED"], ["FINISHED"]]
     rep = out["report"]
@@ -89,6 +96,11 @@ def test_grasp_solves_in_real_blender(version, chroot_zip, tmp_path):
     assert rep["contact_distance"]["mean"] < 0.003
     assert rep["penetration"]["max_depth"] < 0.005
     assert out["fk_parity"] < 1e-5
+    lm, wrist = out["report_lm"], out["report_wrist"]
+    assert out["lm_op"] == ["FINISHED"] and lm["method"] == "LM" and lm["prior"] == "rest"
+    assert lm["status"] in ("converged", "max_iter") and 1 <= lm["iterations"] <= 8 + 1   # trace: x0 + 8
+    assert lm["objective"]["total"] <= 1.001 * wrist["objective"]["total"]      # measured: 1.00001
+    assert abs(lm["contact_distance"]["mean"] - wrist["contact_distance"]["mean"]) < 1e-4
 
 
 @pytest.mark.parametrize("version", sorted(CHROOTS))
