@@ -17,7 +17,7 @@ from .errors import ContactEditError
 from .embedding import MISS_H, _check_component, _embed, _patch_region, axis_through, default_axis_points
 from .geodesics import shoot, trace
 from .mesh import SurfaceMesh
-from .models import ContactModel, check_dict
+from .models import ContactModel, check_dict, read_pairing, reading_dict
 from .paths import shortest_path, transport
 from .pointargs import direction as _direction, surface_point, surface_points
 
@@ -333,21 +333,12 @@ class AEPatch(ContactModel):
     @classmethod
     def from_dict(cls, d, mesh):
         """Rebuild a patch from :meth:`to_dict` output on the same topology."""
-        try:
+        with reading_dict():
             check_dict(d, MODEL, SCHEMA_VERSION, mesh)
             p = d["points"]
             patch = cls(mesh, Axis.from_dict(d["axis"], mesh), p["axis_index"], p["r"], p["theta"],
                         d.get("name", "Patch"), p.get("pack_error"), p.get("missed"))
-            if "pairing" in d:
-                pr = [args.indices("pairing", x, max(patch.count, 1), "points").reshape(-1)
-                      for x in d["pairing"]]
-                if len(pr) != 2 or len(pr[0]) != len(pr[1]):
-                    raise ContactEditError("pairing must be two index lists of equal length")
-                patch.pairing = tuple(pr)
-        except (KeyError, TypeError, ValueError, AttributeError, IndexError) as exc:
-            if isinstance(exc, ContactEditError):
-                raise
-            raise ContactEditError(f"Patch data is incomplete or malformed: {exc!r}") from None
+            patch.pairing = read_pairing(d, patch.count)
         return patch
 
     def __repr__(self):

@@ -7,6 +7,9 @@ model supports which operation.  Every patch class derives from
 support raises a ContactEditError naming the models that do.  Grouping and
 conversion between the models live in :mod:`.convert`.
 """
+from contextlib import contextmanager
+
+from . import args
 from .errors import ContactEditError
 
 MODELS = ("Boundary", "SPE", "AE")
@@ -66,3 +69,25 @@ def check_dict(d, model, schema, surface, key="mesh"):
             f"Patch '{d.get('name', '?')}' was made on a different mesh topology "
             f"({d[key]}, this one is {surface.fingerprint}): re-project or transfer it")
 
+
+
+@contextmanager
+def reading_dict():
+    """Saved patch data that is missing a key or holds a wrong type or value
+    becomes one ContactEditError (ContactEditErrors pass unchanged)."""
+    try:
+        yield
+    except ContactEditError:
+        raise
+    except (KeyError, TypeError, ValueError, AttributeError, IndexError) as exc:
+        raise ContactEditError(f"Patch data is incomplete or malformed: {exc!r}") from None
+
+
+def read_pairing(d, count):
+    """The (source, target) pairing stored in a patch dict, or None."""
+    if "pairing" not in d:
+        return None
+    pr = [args.indices("pairing", x, max(count, 1), "points").reshape(-1) for x in d["pairing"]]
+    if len(pr) != 2 or len(pr[0]) != len(pr[1]):
+        raise ContactEditError("pairing must be two index lists of equal length")
+    return tuple(pr)

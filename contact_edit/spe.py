@@ -27,7 +27,7 @@ from .ae import MISS_H, _bools
 from .domains import _MeshDomain, _domain, _points
 from .errors import ContactEditError
 from .pointargs import direction
-from .models import ContactModel, check_dict
+from .models import ContactModel, check_dict, read_pairing, reading_dict
 
 SCHEMA_VERSION = 1
 MODEL = "SPE"
@@ -229,7 +229,7 @@ class SPEPatch(ContactModel):
 
     @classmethod
     def from_dict(cls, dd, surface):
-        try:
+        with reading_dict():
             check_dict(dd, MODEL, SCHEMA_VERSION, surface, key="surface")
             d = _domain(surface)
             r = args.array("r", dd["r"], (None,))
@@ -237,15 +237,7 @@ class SPEPatch(ContactModel):
             crossing[args.indices("crossing", dd.get("crossing", []), max(len(r), 1), "points")] = True
             p = cls(surface, d.from_json(dd["origin"]), dd["ref_dir"], r, dd["theta"],
                     dd.get("name", "Patch"), crossing, dd.get("pack_error"), dd.get("missed"))
-            if "pairing" in dd:
-                pr = [args.indices("pairing", x, max(p.count, 1), "points").reshape(-1) for x in dd["pairing"]]
-                if len(pr) != 2 or len(pr[0]) != len(pr[1]):
-                    raise ContactEditError("pairing must be two index lists of equal length")
-                p.pairing = tuple(pr)
-        except (KeyError, TypeError, ValueError, AttributeError, IndexError) as exc:
-            if isinstance(exc, ContactEditError):
-                raise
-            raise ContactEditError(f"Patch data is incomplete or malformed: {exc!r}") from None
+            p.pairing = read_pairing(dd, p.count)
         return p
 
     def __repr__(self):

@@ -249,6 +249,12 @@ class SolveRequest:
         """:func:`solve` with these arguments (``extra``: callback, stop_flag...)."""
         return solve(**self.kwargs(), **extra)
 
+    def objective(self):
+        """The :class:`GraspObjective` of this request (for a solver driven
+        step by step, e.g. ``solvers.live.LMStepper``)."""
+        return GraspObjective(self.rig, self.hand_faces, self.hand_bary, self.target_xyz, self.target_normals,
+                              self.theta0, self.prior, self.weights, self.locked, self.length_unit)
+
 
 def solve(rig, hand_faces, hand_bary, target_xyz, target_normals, theta0=None, prior=None,
           weights=None, locked=None, method=GRASP.method, max_iter=GRASP.max_iter, callback=None,

@@ -26,15 +26,11 @@ class MeasuredSession:
     ``solvers.session.SolveSession``."""
 
     def __init__(self, prep):
-        from ...solvers.grasp import GraspObjective
         from ...solvers.live import LMStepper
-        r = prep.request
         self._measure = gs.measuring(prep.rig, mute=False)      # the artist watches the skin
         self._measure.__enter__()
         try:
-            obj = GraspObjective(r.rig, r.hand_faces, r.hand_bary, r.target_xyz, r.target_normals,
-                                 r.theta0, r.prior, r.weights, r.locked, r.length_unit)
-            self._lm = LMStepper(obj, max_iter=r.max_iter)
+            self._lm = LMStepper(prep.request.objective(), max_iter=prep.request.max_iter)
         except Exception:
             self._close()
             raise

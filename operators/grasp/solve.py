@@ -171,8 +171,8 @@ def report(prep, result):
     from ...solvers import quality
     rep = result.summary()
     rep["prior"] = prep.prior_kind
-    model = getattr(prep.rig, "model", None)
-    if hasattr(model, "session"):
+    if is_measured(prep.rig):
+        model = prep.rig.model
         rep["forward_model"] = {"kind": "measured through the depsgraph", "controls": prep.rig.names,
                                 "dofs": prep.rig.n_dofs, "deform_units": len(model.units),
                                 "updates": model.updates, "ms_per_update": 1000.0 * model.cost(),

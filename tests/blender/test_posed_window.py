@@ -6,13 +6,10 @@ fingertips with the Paint Contact tool (the brush radius from the tool
 header), paint over the disks, drag and rotate a patch, check the overlay,
 and press the solve key.  Skipped without a chroot, like
 test_real_blender.py.  Screenshots: out/screenshots/<version>/posed_*.png."""
-import json
-import shutil
 
-import numpy as np
 import pytest
 
-from test_real_blender import CHROOTS, ROOT, _install, _run, chroot_zip  # noqa: F401
+from test_real_blender import CHROOTS, chroot_zip, window_run  # noqa: F401
 
 TOL_MM = 0.5          # cursor hits vs stored points
 ON_SURFACE_MM = 0.1   # stored / drawn points vs the evaluated mesh
@@ -20,21 +17,8 @@ ON_SURFACE_MM = 0.1   # stored / drawn points vs the evaluated mesh
 
 @pytest.mark.parametrize("version", sorted(CHROOTS))
 def test_posed_loop_in_a_real_window(version, chroot_zip, tmp_path):
-    root, env = _install(version, chroot_zip, tmp_path)
-    state, shots = tmp_path / "state.json", tmp_path / "shots"
-    shots.mkdir()
-    script = ROOT / "tests" / "blender" / "gui_tools.sh"
-    r = _run(root, [f'xvfb-run -a -s "-screen 0 1400x900x24" bash {script} {state} {shots} gui_posed.py'],
-             env, timeout=400)
-    assert state.exists(), r.stdout[-3000:] + r.stderr[-3000:]
-    s = json.loads(state.read_text())
-    dst = ROOT / "out" / "screenshots" / version
-    dst.mkdir(parents=True, exist_ok=True)
-    for f in shots.glob("posed_*.png"):
-        shutil.copy(f, dst / f.name)
-    (dst / "posed_state.json").write_text(json.dumps(s, indent=1))
-    assert s["step"] == "done", (s.get("error"), s.get("failed_step"), s["step"])
-    rec = s["records"]
+    rec = window_run(version, chroot_zip, tmp_path, "gui_posed.py", shots="posed_*.png",
+                     state_name="posed_state.json", timeout=400)
     assert rec["solve"]["op"] == ["FINISHED"] and rec["solve"]["patches_left"] == 0
     assert rec["setup"]["index_pad_rest_mm"] > 20               # the solve moved the fingertip
 

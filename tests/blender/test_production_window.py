@@ -4,35 +4,18 @@ bones in a real window (gui_production.py), and Live Solve while a paired
 patch is dragged (gui_live.py), both driven by gui_tools.sh with xdotool.
 Skipped without the chroot, like test_real_blender.py.  Screenshots and
 state: out/screenshots/5.2/."""
-import json
-import shutil
-
 import numpy as np
 import pytest
 
-from test_real_blender import ROOT, _install, _run, chroot_zip, present  # noqa: F401
+from test_real_blender import chroot_zip, present, window_run  # noqa: F401
 
 VERSION = "5.2"
 
 
-def _window(script, chroot_zip, tmp_path, timeout=600):
+def _window(script, chroot_zip, tmp_path):
     if VERSION not in present:
         pytest.skip(f"no Blender {VERSION} chroot")
-    root, env = _install(VERSION, chroot_zip, tmp_path)
-    state, shots = tmp_path / "state.json", tmp_path / "shots"
-    shots.mkdir()
-    driver = ROOT / "tests" / "blender" / "gui_tools.sh"
-    r = _run(root, [f'xvfb-run -a -s "-screen 0 1400x900x24" bash {driver} {state} {shots} {script}'],
-             env, timeout=timeout)
-    assert state.exists(), r.stdout[-3000:] + r.stderr[-3000:]
-    s = json.loads(state.read_text())
-    dst = ROOT / "out" / "screenshots" / VERSION
-    dst.mkdir(parents=True, exist_ok=True)
-    for f in shots.glob("*.png"):
-        shutil.copy(f, dst / f.name)
-    (dst / script.replace(".py", "_state.json")).write_text(json.dumps(s, indent=1))
-    assert s["step"] == "done", (s.get("error"), s.get("failed_step"), s["step"])
-    return s["records"]
+    return window_run(VERSION, chroot_zip, tmp_path, script)
 
 
 def test_rigify_rig_solves_through_its_controls_in_a_window(chroot_zip, tmp_path):

@@ -53,6 +53,29 @@ def _install(version, zip_path, tmp_path):
     return root, env
 
 
+def window_run(version, zip_path, tmp_path, script, shots="*.png", state_name=None, timeout=600):
+    """Install the zip in that Blender, run tests/blender/``script`` in a
+    window under Xvfb driven by gui_tools.sh, copy the screenshots matching
+    ``shots`` and the state JSON (as ``state_name``) to out/screenshots/<version>/;
+    assert the script reached its last step; return its records."""
+    import shutil
+    root, env = _install(version, zip_path, tmp_path)
+    state, shot_dir = tmp_path / "state.json", tmp_path / "shots"
+    shot_dir.mkdir()
+    driver = ROOT / "tests" / "blender" / "gui_tools.sh"
+    r = _run(root, [f'xvfb-run -a -s "-screen 0 1400x900x24" bash {driver} {state} {shot_dir} {script}'],
+             env, timeout=timeout)
+    assert state.exists(), r.stdout[-3000:] + r.stderr[-3000:]
+    s = json.loads(state.read_text())
+    dst = ROOT / "out" / "screenshots" / version
+    dst.mkdir(parents=True, exist_ok=True)
+    for f in shot_dir.glob(shots):
+        shutil.copy(f, dst / f.name)
+    (dst / (state_name or script.replace(".py", "_state.json"))).write_text(json.dumps(s, indent=1))
+    assert s["step"] == "done", (s.get("error"), s.get("failed_step"), s["step"])
+    return s["records"]
+
+
 def _background(root, env, script):
     """Run a tests/blender script in --background and parse its RESULT line."""
     r = _run(root, ["blender", "--background", "--factory-startup", "--python",

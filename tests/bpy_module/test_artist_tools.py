@@ -15,22 +15,13 @@ bpy = pytest.importorskip("bpy")
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
-from contact_edit_ext import register, unregister                      # noqa: E402
 from contact_edit_ext.contact_edit import ContactEditError             # noqa: E402
 from contact_edit_ext.operators.store import patches                   # noqa: E402
 from contact_edit_ext.operators.modal import ClickState, DragState, StrokeState  # noqa: E402
 
 SCENE = ROOT / "assets" / "default_scene.blend"
-ops = None
-
-
-@pytest.fixture(scope="module", autouse=True)
-def extension():
-    global ops
-    register()
-    ops = bpy.ops.contact_edit
-    yield
-    unregister()
+ops = bpy.ops.contact_edit
+pytestmark = pytest.mark.usefixtures("registered")
 
 
 @pytest.fixture

@@ -15,7 +15,6 @@ bpy = pytest.importorskip("bpy")
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
-from contact_edit_ext import register, unregister                       # noqa: E402
 from contact_edit_ext.contact_edit import AEPatch, ContactEditError, SurfaceMesh   # noqa: E402
 from contact_edit_ext.operators.bridge.mesh import (mesh_arrays, mesh_from_arrays,  # noqa: E402
                                                     mesh_triangles, triangle_polygons)
@@ -23,16 +22,8 @@ from contact_edit_ext.operators.bridge.surfaces import PosedSurface, surface  # 
 from contact_edit_ext.operators.store import patches                      # noqa: E402
 
 SCENE = ROOT / "assets" / "default_scene.blend"
-ops = None
-
-
-@pytest.fixture(scope="module", autouse=True)
-def extension():
-    global ops
-    register()
-    ops = bpy.ops.contact_edit
-    yield
-    unregister()
+ops = bpy.ops.contact_edit
+pytestmark = pytest.mark.usefixtures("registered")
 
 
 def _subdivide_some(obj, step=97, cuts=2):

@@ -60,13 +60,19 @@ def test_unit_rig_reproduces_the_rig(pair):
     assert units.channels(th)[1].shape == (len(rig.names), 3)
 
 
+def posed_targets(rig, seed, scale, n):
+    """n random skin points and their positions/normals at a random pose
+    (``scale`` radians around rest, clipped into the bounds)."""
+    rng = np.random.default_rng(seed)
+    goal = np.clip(rig.rest_theta + rng.normal(scale=scale, size=rig.n_dofs), rig.lower, rig.upper)
+    f = rng.integers(len(rig.faces), size=n)
+    b = rng.dirichlet([1, 1, 1], size=n)
+    return (f, b) + rig.points(goal, f, b)
+
+
 def test_a_solve_through_the_unit_rig_matches_the_rig(pair):
     rig, units = pair
-    rng = np.random.default_rng(4)
-    goal = np.clip(rig.rest_theta + rng.normal(scale=0.25, size=rig.n_dofs), rig.lower, rig.upper)
-    f = rng.integers(len(rig.faces), size=80)
-    b = rng.dirichlet([1, 1, 1], size=80)
-    q, m = rig.points(goal, f, b)
+    f, b, q, m = posed_targets(rig, seed=4, scale=0.25, n=80)
     a = grasp.solve(rig, f, b, q, -m, method="LM", max_iter=60, weights={"prior": 1e-6})
     c = grasp.solve(units, f, b, q, -m, method="LM", max_iter=60, weights={"prior": 1e-6})
     assert np.abs(a.theta - c.theta).max() < 1e-6
@@ -97,11 +103,7 @@ def test_subset_keeps_each_patch_weight():
 
 def test_lm_stepper_reaches_the_solvers_optimum(pair):
     rig, _ = pair
-    rng = np.random.default_rng(5)
-    goal = np.clip(rig.rest_theta + rng.normal(scale=0.2, size=rig.n_dofs), rig.lower, rig.upper)
-    f = rng.integers(len(rig.faces), size=50)
-    b = rng.dirichlet([1, 1, 1], size=50)
-    q, m = rig.points(goal, f, b)
+    f, b, q, m = posed_targets(rig, seed=5, scale=0.2, n=50)
     ref = grasp.solve(rig, f, b, q, -m, method="LM", max_iter=100)
     lm = LMStepper(grasp.GraspObjective(rig, f, b, q, -m), max_iter=100)
     while lm.iterate() == "running":
