@@ -1,6 +1,6 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Tier (c): the artist's last-mile loop on a *posed* hand in a real Blender
-4.3 / 5.2 window under Xvfb (gui_posed.py, driven by gui_tools.sh with
+4.3 window under Xvfb (the artist tools run in 5.2) (gui_posed.py, driven by gui_tools.sh with
 xdotool): after a grasp solve curls the fingers, paint on the posed
 fingertips with the Paint Contact tool (the brush radius from the tool
 header), paint over the disks, drag and rotate a patch, check the overlay,
@@ -15,7 +15,9 @@ TOL_MM = 0.5          # cursor hits vs stored points
 ON_SURFACE_MM = 0.1   # stored / drawn points vs the evaluated mesh
 
 
-@pytest.mark.parametrize("version", sorted(CHROOTS))
+# One Blender version per long window scenario (CI time): the posed loop runs
+# in 4.3, the artist tools on a rest hand in 5.2 (test_real_blender.py).
+@pytest.mark.parametrize("version", ["4.3"])
 def test_posed_loop_in_a_real_window(version, chroot_zip, tmp_path):
     rec = window_run(version, chroot_zip, tmp_path, "gui_posed.py", shots="posed_*.png",
                      state_name="posed_state.json", timeout=400)

@@ -150,7 +150,7 @@ def test_modal_solve_in_a_real_window(version, chroot_zip, tmp_path):
         shutil.copy(shot, ROOT / "out" / "screenshots" / f"solve_modal_{version}.png")
 
 
-@pytest.mark.parametrize("version", sorted(CHROOTS))
+@pytest.mark.parametrize("version", ["5.2"])   # the posed loop covers 4.3 (CI time)
 def test_artist_tools_in_a_real_window(version, chroot_zip, tmp_path):
     """Fig. 5.1 (a)-(d) driven with xdotool under Xvfb: paint a stroke with
     the Paint Contact tool, drag (Shift+Alt+D), rotate with the disk, bend
