@@ -32,6 +32,8 @@ bench: $(STAMP)
 	$(PY) bench/grasp.py --write docs/benchmarks.md
 	$(PY) bench/models.py --write docs/benchmarks.md
 	$(PY) bench/interactive.py --write docs/benchmarks.md
+	$(PY) bench/sim.py --write docs/benchmarks.md
+	$(PY) bench/retarget.py --write docs/benchmarks.md
 
 pictures: $(STAMP)
 	$(PY) scripts/render_models.py

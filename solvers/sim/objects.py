@@ -26,14 +26,25 @@ WORLD_CONTYPE, WORLD_CONAFFINITY = 1, 3
 class SimSettings:
     """Everything the model builder exposes (SI units: m, kg, s, rad, N).
 
-    Defaults are first guesses; the ones "that hold a mug" are tuned with the
-    hold test (a later slice).  DESIGN.md: elliptic cones with condim 4 held
-    grasps that pyramidal cones dropped.
+    The defaults are tuned with the hold test (``hold.py``, docs/sim.md):
+    one setting under which the default grasps of all six default objects
+    (mug, box, sphere, cylinder, rock, scissors) hold through the lift and
+    the six disturbances.  DESIGN.md: elliptic cones with condim 4 held
+    grasps that pyramidal cones dropped; impratio 10 and three noslip
+    iterations keep the light, few-contact grasps (scissors 8 g, rock)
+    from creeping out of the soft friction cones (the first guesses, kp 2,
+    impratio 1, no noslip, let the mug turn 10-19 deg in the hand during
+    the lift and the disturbances).  The squeeze force of the hold test's
+    2 mm squeeze: ~2 N on a slide pad (kp_slide 1000 N/m), ~5 N at the tip
+    of a 5 cm finger (kp 6 N m/rad).
 
     * ``timestep`` s, ``gravity`` m/s^2 (world), ``integrator`` a
       ``mujoco.mjtIntegrator`` value (implicitfast: implicit in damping);
     * ``friction`` (sliding, torsional, rolling) per geom, ``condim`` 1/3/4/6,
-      ``cone`` 'elliptic' or 'pyramidal';
+      ``cone`` 'elliptic' or 'pyramidal', ``impratio`` (frictional to
+      normal constraint impedance; > 1 makes elliptic-cone contacts slip
+      less), ``noslip_iterations`` (the noslip post-solver, 0: off),
+      ``solref`` (time constant s, damping ratio) of every contact;
     * ``kp``/``kv`` position-actuator gains per rotation DOF (N m/rad,
       N m s/rad) and per location DOF (``kp_slide``/``kv_slide``: N/m, N s/m);
       ``damping`` (N m s/rad) and ``armature`` (kg m^2) per DOF joint;
@@ -51,10 +62,13 @@ class SimSettings:
     friction: tuple = (1.0, 0.005, 0.0001)
     condim: int = 4
     cone: str = "elliptic"
-    kp: float = 2.0
+    impratio: float = 10.0
+    noslip_iterations: int = 3
+    solref: tuple = (0.02, 1.0)
+    kp: float = 6.0
     kv: float = 0.03
-    kp_slide: float = 200.0
-    kv_slide: float = 5.0
+    kp_slide: float = 1000.0
+    kv_slide: float = 10.0
     damping: float = 0.0
     armature: float = 1e-4
     base_kp: float = 2000.0
@@ -78,6 +92,10 @@ class SimSettings:
             raise ContactEditError(f"Friction cone must be 'elliptic' or 'pyramidal', got {self.cone!r}")
         if len(self.friction) != 3 or min(self.friction) < 0:
             raise ContactEditError("Friction needs three values >= 0 (sliding, torsional, rolling)")
+        if not (self.impratio >= 1 and self.noslip_iterations >= 0):
+            raise ContactEditError("impratio must be >= 1 and noslip_iterations >= 0")
+        if len(self.solref) != 2 or not self.solref[0] > 0:
+            raise ContactEditError("Contact solref needs (time constant > 0 s, damping ratio)")
         if self.max_hull_vertices < 4:
             raise ContactEditError("A collision hull needs at least 4 vertices")
         return self
@@ -87,6 +105,8 @@ class SimSettings:
         spec.option.timestep = self.timestep
         spec.option.gravity = np.asarray(self.gravity, float)
         spec.option.integrator = self.integrator
+        spec.option.impratio = float(self.impratio)
+        spec.option.noslip_iterations = int(self.noslip_iterations)
         spec.option.cone = (mujoco.mjtCone.mjCONE_ELLIPTIC if self.cone == "elliptic"
                             else mujoco.mjtCone.mjCONE_PYRAMIDAL)
 
@@ -94,6 +114,7 @@ class SimSettings:
         """Friction, condim and collision filter on one geom."""
         geom.friction = np.asarray(self.friction, float)
         geom.condim = self.condim
+        geom.solref = np.asarray(self.solref, float)
         geom.contype, geom.conaffinity = ((HAND_CONTYPE, HAND_CONAFFINITY) if hand
                                           else (WORLD_CONTYPE, WORLD_CONAFFINITY))
 

@@ -29,7 +29,10 @@ class SimScene:
       bone's rigid posed frame), ``bone_names`` their body names;
     * ``object_body``/``object_qpos`` dict name -> body id / free-joint qpos
       address (7 values: position m, quaternion w x y z; absent for static
-      objects), ``object_volume`` dict name -> hull volume m^3.
+      objects), ``object_volume`` dict name -> hull volume m^3;
+    * ``root_bone`` index of the root bone (its body is the hand frame of
+      the hold test), ``root_dofs`` (k,) the rig DOFs of the root bone (the
+      wrist; the hold test squeezes and opens with the others).
     """
     spec: mujoco.MjSpec
     model: mujoco.MjModel
@@ -48,6 +51,8 @@ class SimScene:
     object_body: dict = field(default_factory=dict)
     object_qpos: dict = field(default_factory=dict)
     object_volume: dict = field(default_factory=dict)
+    root_bone: int = 0
+    root_dofs: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
 
     def qpos(self, theta, base=None):
         """Full qpos: the hand at theta (and base (6,) offsets, default 0),
@@ -126,6 +131,8 @@ def build_scene(rig, theta, objects=(), settings=None):
         base_actuator=np.array([model.actuator(j.actuator).id for j in base_joints], np.int64),
         bone_body=np.array([model.body(n).id for n in bone_names], np.int64), bone_names=bone_names,
         object_volume=volumes)
+    scene.root_bone = int(np.flatnonzero(np.asarray(rig.parent) < 0)[0])
+    scene.root_dofs = np.array([k for k, d in enumerate(rig.dofs) if d.bone == scene.root_bone], np.int64)
     for o in objects:
         scene.object_body[o.name] = model.body(o.name).id
         if not o.static:
