@@ -6,11 +6,11 @@ and ``grasp`` (operators), ``ui`` (panels, tools, gizmos, overlays, keymap),
 import bpy
 from bpy.app.handlers import persistent
 
-from . import grasp, patches, retarget, sim, ui
+from . import grasp, patches, retarget, robots, sim, ui
 from .bridge import surfaces
 from .store import props
 
-_modules = (props, *grasp.modules, *patches.modules, *ui.modules, *retarget.modules, *sim.modules)
+_modules = (props, *grasp.modules, *patches.modules, *ui.modules, *retarget.modules, *robots.modules, *sim.modules)
 
 
 @persistent
