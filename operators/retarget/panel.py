@@ -1,0 +1,139 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The Retarget panel (N-panel, ContactEdit tab): the source motion and the
+target, the charts and markers (patches named on each hand), the options,
+and one button per step plus Run."""
+
+import bpy
+
+from .settings import settings
+
+
+class CONTACTEDIT_UL_charts(bpy.types.UIList):
+    def draw_item(self, context, layout, data, item, icon, active_data, active_propname, index):
+        r = layout.row(align=True)
+        r.prop(item, "source_patch", text="", emboss=False, icon="CURVE_PATH")
+        r.prop(item, "target_patch", text="", icon="FORWARD" if item.target_patch else "X")
+
+
+class CONTACTEDIT_UL_markers(bpy.types.UIList):
+    def draw_item(self, context, layout, data, item, icon, active_data, active_propname, index):
+        r = layout.row(align=True)
+        r.prop(item, "source_patch", text="", emboss=False, icon="EMPTY_SINGLE_ARROW")
+        r.prop(item, "target_patch", text="")
+        r.prop(item, "mode", text="")
+
+
+class CONTACTEDIT_OT_retarget_list_edit(bpy.types.Operator):
+    """Add or remove a chart or marker pair"""
+    bl_idname = "contact_edit.retarget_list_edit"
+    bl_label = "Edit Annotation List"
+    bl_options = {"REGISTER", "UNDO", "INTERNAL"}
+    __annotations__ = {
+        "which": bpy.props.EnumProperty(items=[("CHARTS", "Charts", ""), ("MARKERS", "Markers", "")]),
+        "action": bpy.props.EnumProperty(items=[("ADD", "Add", ""), ("REMOVE", "Remove", "")]),
+    }
+
+    def execute(self, context):
+        s = settings(context)
+        coll = s.charts if self.which == "CHARTS" else s.markers
+        attr = "active_chart" if self.which == "CHARTS" else "active_marker"
+        if self.action == "ADD":
+            coll.add()
+            setattr(s, attr, len(coll) - 1)
+        elif 0 <= getattr(s, attr) < len(coll):
+            coll.remove(getattr(s, attr))
+            setattr(s, attr, max(0, getattr(s, attr) - 1))
+        return {"FINISHED"}
+
+
+def _step(layout, idname, text, icon="NONE"):
+    op = layout.operator(idname, text=text, icon=icon)
+    op.use_panel_settings = True
+    return op
+
+
+class CONTACTEDIT_PT_retarget(bpy.types.Panel):
+    bl_idname = "CONTACTEDIT_PT_retarget"
+    bl_label = "Retarget"
+    bl_space_type = "VIEW_3D"
+    bl_region_type = "UI"
+    bl_category = "ContactEdit"
+    bl_parent_id = "CONTACTEDIT_PT_main"
+    bl_options = {"DEFAULT_CLOSED"}
+
+    def draw(self, context):
+        s = settings(context)
+        layout = self.layout
+        layout.operator("contact_edit.retarget_import_grab", text="Import GRAB…", icon="IMPORT")
+        col = layout.column(align=True)
+        for p in ("source", "object", "table", "target_rig", "target_hand"):
+            col.prop(s, p)
+        r = layout.row(align=True)
+        r.prop(s, "frame_start")
+        r.prop(s, "frame_end")
+        box = layout.box()
+        box.label(text="Charts (source axis → target axis)")
+        row = box.row()
+        row.template_list("CONTACTEDIT_UL_charts", "", s, "charts", s, "active_chart", rows=3)
+        c = row.column(align=True)
+        for a, ic in (("ADD", "ADD"), ("REMOVE", "REMOVE")):
+            op = c.operator("contact_edit.retarget_list_edit", text="", icon=ic)
+            op.which, op.action = "CHARTS", a
+        if 0 <= s.active_chart < len(s.charts):
+            ch = s.charts[s.active_chart]
+            r = box.row(align=True)
+            r.prop(ch, "radial_scale")
+            r.prop(ch, "axis_scale")
+        box.prop(s, "chart_radius")
+        box = layout.box()
+        box.label(text="Markers (source → target)")
+        row = box.row()
+        row.template_list("CONTACTEDIT_UL_markers", "", s, "markers", s, "active_marker", rows=3)
+        c = row.column(align=True)
+        for a, ic in (("ADD", "ADD"), ("REMOVE", "REMOVE")):
+            op = c.operator("contact_edit.retarget_list_edit", text="", icon=ic)
+            op.which, op.action = "MARKERS", a
+        box.operator("contact_edit.retarget_annotate", icon="BONE_DATA")
+        box = layout.box()
+        box.label(text="Options")
+        col = box.column(align=True)
+        col.prop(s, "contact_mode")
+        col.prop(s, "contact_threshold" if s.contact_mode == "DISTANCE" else "pair_cutoff")
+        col.prop(s, "reference_frame")
+        col.prop(s, "n_control")
+        col.prop(s, "acc_threshold")
+        col.prop(s, "rounds")
+        col.prop(s, "workers")
+        col = box.column(align=True)
+        col.label(text="Weights")
+        for w in ("marker", "distance", "normal", "table", "prior"):
+            col.prop(s, f"weight_{w}")
+        box.prop(s, "result_path")
+        col = layout.column(align=True)
+        r = col.row(align=True)
+        _step(r, "contact_edit.retarget_extract_contacts", "Contacts")
+        _step(r, "contact_edit.retarget_transfer", "Transfer")
+        r = col.row(align=True)
+        _step(r, "contact_edit.retarget_solve", "Solve")
+        _step(r, "contact_edit.retarget_refine", "Refine")
+        _step(r, "contact_edit.retarget_fit", "Fit")
+        r = col.row(align=True)
+        _step(r, "contact_edit.retarget_bake", "Bake")
+        _step(r, "contact_edit.retarget_metrics", "Measure")
+        _step(layout, "contact_edit.retarget_run", "Retarget", icon="PLAY")
+        if s.last_report:
+            layout.label(text=s.last_report, icon="INFO")
+
+
+classes = (CONTACTEDIT_UL_charts, CONTACTEDIT_UL_markers, CONTACTEDIT_OT_retarget_list_edit,
+           CONTACTEDIT_PT_retarget)
+
+
+def register():
+    for c in classes:
+        bpy.utils.register_class(c)
+
+
+def unregister():
+    for c in reversed(classes):
+        bpy.utils.unregister_class(c)

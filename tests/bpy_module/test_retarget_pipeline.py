@@ -1,0 +1,90 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Tier (b): retargeting in Blender end to end (thesis ch. 6) through the
+operators, EXEC, on the generated test scene (assets/retarget_scene.py): a
+vertex-animated source hand with no skeleton, the mug it lifts over a table,
+and three targets — the generating hand itself (recovery), a four-finger
+variant with other proportions, and a 16-DOF rigid robot hand."""
+import json
+import pathlib
+import sys
+
+import numpy as np
+import pytest
+
+bpy = pytest.importorskip("bpy")
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT))
+
+from contact_edit_ext.operators.retarget import annotations as ann  # noqa: E402
+from contact_edit_ext.operators.retarget import state  # noqa: E402
+from contact_edit_ext.operators.retarget.ops import pair_by_name  # noqa: E402
+from contact_edit_ext.solvers.retarget import refine  # noqa: E402
+
+N_FRAMES, N_CONTROL = 96, 24
+
+
+@pytest.fixture(scope="module")
+def scene(registered, tmp_path_factory):
+    from assets import retarget_scene
+    sc = retarget_scene.build(tmp_path_factory.mktemp("retarget"), n_frames=N_FRAMES, n_control=N_CONTROL,
+                              save=False)
+    ob = bpy.data.objects
+    hand, arm, src = ob[sc.objects["same_hand"]], ob[sc.objects["same_rig"]], ob[sc.objects["source"]]
+    fingers = ann.annotate_from_bones(hand, arm)     # '<finger> axis'; vertex groups 'tip/knuckle <finger>'
+    ann.bone_markers(hand, arm, per_bone=8)          # vertex group 'markers'
+    groups = ["markers"] + [f"{k} {f}" for f in fingers for k in ("tip", "knuckle")]
+    ann.copy_by_topology(hand, src, groups=groups)   # the same points on the vertex-animated source
+    return sc
+
+
+def _settings(sc, target_rig, target_hand, dense):
+    s = bpy.context.scene.contact_edit_retarget
+    ob = bpy.data.objects
+    s.source, s.object, s.table = ob[sc.objects["source"]], ob[sc.objects["object"]], ob[sc.objects["table"]]
+    s.target_rig, s.target_hand = ob[target_rig], ob[target_hand]
+    pair_by_name(s)
+    if dense:
+        # the dense identity markers define the pose; weight 1000 keeps the source's own contact gaps
+        # (median 1.1 mm: the generated grasp penetrates the mug by up to 2.75 mm) from pulling the
+        # fingers off it: the contact term closes those gaps, which is its job (see the note in the docs)
+        m = s.markers.add()
+        m.source_patch = m.target_patch = "markers"
+        m.weight = 1000.0
+    return s
+
+
+def _run(tmp_path, **kw):
+    path = tmp_path / "report.json"
+    r = bpy.ops.contact_edit.retarget_run(n_control=N_CONTROL, measure_every=8, report_path=str(path), **kw)
+    assert r == {"FINISHED"}
+    return json.loads(path.read_text()), state.session(bpy.context)
+
+
+def test_same_hand_with_identity_annotations_recovers_the_motion(scene, tmp_path):
+    _settings(scene, scene.objects["same_rig"], scene.objects["same_hand"], dense=True)
+    rep, sess = _run(tmp_path)
+    truth = scene.motion.theta
+    res = sess.result
+    contact = np.array([len(c) for c in sess.transferred.hand_faces]) > 0
+    assert contact.sum() >= 60
+    rot = np.array([k == "rot" for k in res.kinds])
+    e2 = np.abs(res.theta_pass2 - truth)[contact][:, rot]
+    fitted = res.spline.evaluate(np.arange(N_FRAMES))
+    ef = np.abs(fitted - truth)[contact][:, rot]
+    print("recovery max error pass2 / fitted (rad):", e2.max(), ef.max())
+    assert e2.max() < 0.02 and ef.max() < 0.02
+    loc = ~rot
+    assert np.abs(fitted - truth)[contact][:, loc].max() < 2e-3          # the root, metres
+    t = rep["transfer"]
+    # identity: the only drops are contacts beyond the 2 cm chart radius (the palm's edges), a few saddle misses
+    assert t["kept"] + t["radius"] + t["missed"] == t["source"] and t["missed"] <= 0.005 * t["source"]
+    assert t["kept"] >= 0.7 * t["source"]
+    assert refine.acceleration(fitted, res.fps, res.kinds).max() < 500.0
+
+
+def test_report_lists_every_step(scene, tmp_path):
+    _settings(scene, scene.objects["same_rig"], scene.objects["same_hand"], dense=False)
+    rep, _ = _run(tmp_path)
+    for k in ("contacts", "transfer", "solve", "refine", "fit", "bake", "metrics", "timings"):
+        assert k in rep, k
