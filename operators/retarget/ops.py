@@ -69,15 +69,20 @@ class _Step(JobOperator):
         """Write the operator's object choices into the panel settings (so
         the annotations and later steps see the same objects)."""
         s = settings(context)
-        s.source = _obj(self.source, s.source, "source hand")
-        s.object = _obj(self.object, s.object, "object")
-        s.table = _obj(self.table, s.table, "table", required=False)
-        s.target_rig = _obj(self.target_rig, s.target_rig, "target rig")
-        s.target_hand = _obj(self.target_hand, s.target_hand, "target skin")
-        for ob, kind, what in ((s.source, "MESH", "source hand"), (s.object, "MESH", "object"),
-                               (s.target_rig, "ARMATURE", "target rig"), (s.target_hand, "MESH", "target skin")):
-            if ob.type != kind:
+        chosen = {"source": _obj(self.source, s.source, "source hand"),
+                  "object": _obj(self.object, s.object, "object"),
+                  "table": _obj(self.table, s.table, "table", required=False),
+                  "target_rig": _obj(self.target_rig, s.target_rig, "target rig"),
+                  "target_hand": _obj(self.target_hand, s.target_hand, "target skin")}
+        for key, kind, what in (("source", "MESH", "source hand"), ("object", "MESH", "object"),
+                                ("target_rig", "ARMATURE", "target rig"), ("target_hand", "MESH", "target skin"),
+                                ("table", "MESH", "table")):
+            ob = chosen[key]
+            if ob is not None and ob.type != kind:
                 raise ContactEditError(f"The {what} {ob.name} must be a {kind.lower()}")
+        for key, ob in chosen.items():          # only once every choice is valid
+            if getattr(s, key) != ob:
+                setattr(s, key, ob)
         return s
 
     def start_report(self, context):
@@ -112,7 +117,7 @@ class _Step(JobOperator):
             seq, opt.contact_mode, opt.contact_threshold, opt.pair_cutoff, max_pairs=opt.max_pairs,
             progress=lambda d, n: box.update(done=d, total=n), stop=self.stop), box, "pairing contacts")
         self.rep["timings"]["contacts_s"] = time.perf_counter() - t
-        sess.seq, sess.source_contacts = seq, sc
+        sess.seq, sess.seq_source, sess.source_contacts = seq, seq, sc
         sess.finish("contacts")
         self.rep["contacts"] = sc.stats
         self.rep["frames"] = [int(seq.frames[0]), int(seq.frames[-1])]
@@ -126,8 +131,13 @@ class _Step(JobOperator):
         t = time.perf_counter()
         atlas = atlas_from_settings(context, s)
         markers = markers_from_settings(s)
+        contacts = sess.source_contacts
+        sess.seq = sess.seq_source
+        if s.substitute is not None:
+            sess.seq, contacts, self.rep["substitution"] = _substituted(sess.seq_source, contacts, s.substitute,
+                                                                       opt.pair_cutoff)
         box = {}
-        tr = yield from in_thread(lambda: transfer_contacts(atlas, sess.source_contacts), box, "transferring")
+        tr = yield from in_thread(lambda: transfer_contacts(atlas, contacts), box, "transferring")
         sess.atlas, sess.markers, sess.transferred = atlas, markers, tr
         sess.finish("transfer")
         self.rep["timings"]["transfer_s"] = time.perf_counter() - t
@@ -194,7 +204,8 @@ class _Step(JobOperator):
         t = time.perf_counter()
         n = min(opt.n_control, max(4, len(res.frames)))
         box = {}
-        res.spline = yield from in_thread(lambda: spline.fit(res.theta, n, rig.lower, rig.upper,
+        from ...solvers.retarget.pipeline import fit_bounds
+        res.spline = yield from in_thread(lambda: spline.fit(res.theta, n, *fit_bounds(rig),
                                                              mask=~res.invalid, dof_names=res.dof_names),
                                           box, "fitting")
         res.timings["fit_s"] = time.perf_counter() - t
@@ -242,6 +253,29 @@ class _Step(JobOperator):
 
     def restore(self, context):
         pass
+
+
+def _substituted(seq, contacts, obj, cutoff):
+    """(sequence with the new object, contacts traced onto it, report): the
+    new object is taken where it is now, in the original object's frame at
+    the first frame (it then follows the original's motion)."""
+    import dataclasses
+    from ...contact_edit.mesh import SurfaceMesh
+    from ...solvers.retarget.substitute import substitute
+    from ..bridge.mesh import world_arrays
+    V, F = world_arrays(obj)
+    M0 = seq.object_matrices[0]
+    local = (V - M0[:3, 3]) @ M0[:3, :3]
+    try:
+        mesh = SurfaceMesh(local, F)
+    except ContactEditError as e:
+        raise ContactEditError(f"The substitute {obj.name}: {e}") from None
+    new_contacts, rep = substitute(contacts, mesh, "trace", cutoff=2 * cutoff)
+    if rep["kept"] == 0:
+        raise ContactEditError(f"No contact reaches {obj.name}: place it where the original object is at the "
+                               "first frame")
+    seq = dataclasses.replace(seq, object_vertices=mesh.V.copy(), object_faces=mesh.F.copy(), object_name=obj.name)
+    return seq, new_contacts, dict(rep, object=obj.name)
 
 
 def _props(extra=None):

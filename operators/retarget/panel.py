@@ -1,10 +1,12 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """The Retarget panel (N-panel, ContactEdit tab): the source motion and the
 target, the charts and markers (patches named on each hand), the options,
-and one button per step plus Run."""
+and one button per step plus Run; while a step runs in the window, its
+progress bar (``job.PROGRESS``) with Esc to cancel."""
 
 import bpy
 
+from .job import PROGRESS
 from .settings import settings
 
 
@@ -46,6 +48,18 @@ class CONTACTEDIT_OT_retarget_list_edit(bpy.types.Operator):
         return {"FINISHED"}
 
 
+def draw_progress(layout):
+    """The running job's step and progress bar (Blender 4.0+ ``layout.progress``)."""
+    p = PROGRESS
+    text = f"{p['label']} {p['done']}/{p['total']}"
+    box = layout.box()
+    if hasattr(box, "progress"):
+        box.progress(factor=p["fraction"], type="BAR", text=text)
+    else:                                           # pragma: no cover - Blender < 4.0
+        box.label(text=f"{text} ({100 * p['fraction']:.0f} %)")
+    box.label(text="Esc: cancel (the scene is put back)", icon="CANCEL")
+
+
 def _step(layout, idname, text, icon="NONE"):
     op = layout.operator(idname, text=text, icon=icon)
     op.use_panel_settings = True
@@ -66,7 +80,7 @@ class CONTACTEDIT_PT_retarget(bpy.types.Panel):
         layout = self.layout
         layout.operator("contact_edit.retarget_import_grab", text="Import GRAB…", icon="IMPORT")
         col = layout.column(align=True)
-        for p in ("source", "object", "table", "target_rig", "target_hand"):
+        for p in ("source", "object", "table", "substitute", "target_rig", "target_hand"):
             col.prop(s, p)
         r = layout.row(align=True)
         r.prop(s, "frame_start")
@@ -120,7 +134,10 @@ class CONTACTEDIT_PT_retarget(bpy.types.Panel):
         r = col.row(align=True)
         _step(r, "contact_edit.retarget_bake", "Bake")
         _step(r, "contact_edit.retarget_metrics", "Measure")
-        _step(layout, "contact_edit.retarget_run", "Retarget", icon="PLAY")
+        if PROGRESS["running"] and "retarget" in PROGRESS["operator"].lower():
+            draw_progress(layout)
+        else:
+            _step(layout, "contact_edit.retarget_run", "Retarget", icon="PLAY")
         if s.last_report:
             layout.label(text=s.last_report, icon="INFO")
 

@@ -106,6 +106,9 @@ class ContactEditRetargetSettings(bpy.types.PropertyGroup):
                                   description="The animated object the hand manipulates"),
         "table": PointerProperty(name="Table", type=bpy.types.Object, poll=_is_mesh,
                                  description="A box the hand must not enter (optional)"),
+        "substitute": PointerProperty(name="Substitute", type=bpy.types.Object, poll=_is_mesh,
+                                      description="Retarget onto this object instead (placed where the original "
+                                                  "is at the first frame; contacts traced onto it, thesis 6.3.1)"),
         "target_rig": PointerProperty(name="Target Rig", type=bpy.types.Object, poll=_is_armature),
         "target_hand": PointerProperty(name="Target Skin", type=bpy.types.Object, poll=_is_mesh,
                                        description="The target rig's skin (or its manifold wrapper)"),

@@ -18,7 +18,8 @@ HINT = {"contacts": "Extract Contacts", "transfer": "Transfer", "solve": "Solve"
 
 @dataclass
 class Session:
-    seq: object = None                # contacts.SourceSequence
+    seq: object = None                # contacts.SourceSequence (with the substitute object, if any)
+    seq_source: object = None         # ... as extracted
     source_contacts: object = None    # contacts.SourceContacts
     atlas: object = None
     transferred: object = None        # pipeline.TransferredContacts

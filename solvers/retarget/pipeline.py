@@ -244,6 +244,16 @@ class RetargetResult:
         return r
 
 
+def fit_bounds(rig):
+    """(lower, upper) for the spline fit: the rig's bounds, except rotation
+    DOFs with a full-circle range (a free root), which the per-frame solve
+    unwraps past +-pi, are left unbounded."""
+    lo, hi = np.array(rig.lower, float), np.array(rig.upper, float)
+    full = np.array([d.kind == "rot" for d in rig.dofs]) & (hi - lo >= 2 * np.pi - 1e-6)
+    lo[full], hi[full] = -np.inf, np.inf
+    return lo, hi
+
+
 def _json(x):
     if isinstance(x, np.generic):
         return x.item()
@@ -283,7 +293,7 @@ def run(seq, rig, atlas, markers, options=None, progress=None, stop=None, source
     T["refine_s"] = time.perf_counter() - t
     t = time.perf_counter()
     n_control = min(opt.n_control, max(4, seq.n_frames))
-    res.spline = spline_mod.fit(res.theta, n_control, rig.lower, rig.upper, mask=~res.invalid,
+    res.spline = spline_mod.fit(res.theta, n_control, *fit_bounds(rig), mask=~res.invalid,
                                 dof_names=res.dof_names)
     T["fit_s"] = time.perf_counter() - t
     T["total_s"] = time.perf_counter() - t0

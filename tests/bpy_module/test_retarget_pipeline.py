@@ -38,8 +38,9 @@ def scene(registered, tmp_path_factory):
     return sc
 
 
-def _settings(sc, target_rig, target_hand, dense):
+def _settings(sc, target_rig, target_hand, dense, frames=(-1, -1)):
     s = bpy.context.scene.contact_edit_retarget
+    s.frame_start, s.frame_end = frames
     ob = bpy.data.objects
     s.source, s.object, s.table = ob[sc.objects["source"]], ob[sc.objects["object"]], ob[sc.objects["table"]]
     s.target_rig, s.target_hand = ob[target_rig], ob[target_hand]
@@ -83,8 +84,66 @@ def test_same_hand_with_identity_annotations_recovers_the_motion(scene, tmp_path
     assert refine.acceleration(fitted, res.fps, res.kinds).max() < 500.0
 
 
-def test_report_lists_every_step(scene, tmp_path):
-    _settings(scene, scene.objects["same_rig"], scene.objects["same_hand"], dense=False)
-    rep, _ = _run(tmp_path)
-    for k in ("contacts", "transfer", "solve", "refine", "fit", "bake", "metrics", "timings"):
-        assert k in rep, k
+def test_steps_one_by_one_report_save_and_refuse(scene, tmp_path):
+    """The step operators in order on a part of the motion (frames 30-60),
+    each with its report; the result file; steps out of order and bad
+    names are refused with the scene unchanged."""
+    s = _settings(scene, scene.objects["same_rig"], scene.objects["same_hand"], dense=False, frames=(30, 60))
+    state.clear()
+    ops = bpy.ops.contact_edit
+    with pytest.raises(RuntimeError, match="Run 'Extract Contacts' first"):
+        ops.retarget_transfer()
+    with pytest.raises(RuntimeError, match="No object named 'nope'"):
+        ops.retarget_extract_contacts(source="nope")
+    s.result_path = str(tmp_path / "result.npz")
+    arm = bpy.data.objects[scene.objects["same_rig"]]
+    arm.animation_data_clear()
+    reports = {}
+    for step in ("extract_contacts", "transfer", "solve", "refine", "fit", "bake", "metrics"):
+        path = tmp_path / f"{step}.json"
+        assert getattr(ops, f"retarget_{step}")(n_control=8, rounds=3, measure_every=10,
+                                                 report_path=str(path)) == {"FINISHED"}
+        reports[step] = json.loads(path.read_text())
+    assert reports["extract_contacts"]["frames"] == [30, 60]
+    assert reports["solve"]["solve"]["frames"] == 31
+    assert reports["bake"]["bake"]["keys"] > 0 and arm.animation_data.action is not None
+    from contact_edit_ext.solvers.retarget.pipeline import RetargetResult
+    back = RetargetResult.load(tmp_path / "result.npz")
+    assert back.theta.shape == (31, 26) and back.spline.n_control == 8
+    assert len(back.contacts.hand_faces) == 31
+
+
+def test_object_substitution_traces_the_contacts_onto_a_larger_mug(scene, tmp_path):
+    """Thesis 6.3.1: the motion on another object placed where the original is
+    at the first frame; contacts traced along the mug's normals onto a copy 8 %
+    larger land on it; the original stays the source of the extraction."""
+    s = _settings(scene, scene.objects["same_rig"], scene.objects["same_hand"], dense=False, frames=(40, 52))
+    mug = bpy.data.objects[scene.objects["object"]]
+    big = mug.copy()
+    big.data = mug.data.copy()
+    bpy.context.scene.collection.objects.link(big)
+    bpy.context.scene.frame_set(40)
+    big.animation_data_clear()
+    big.matrix_world = mug.matrix_world.copy()
+    big.scale = [1.08 * x for x in big.scale]
+    bpy.context.view_layer.update()
+    s.substitute = big
+    try:
+        ops = bpy.ops.contact_edit
+        assert ops.retarget_extract_contacts() == {"FINISHED"}
+        path = tmp_path / "transfer.json"
+        assert ops.retarget_transfer(report_path=str(path)) == {"FINISHED"}
+        rep = json.loads(path.read_text())["substitution"]
+        assert rep["object"] == big.name and rep["kept"] >= 0.9 * rep["source"]
+        sess = state.session(bpy.context)
+        assert sess.seq.object_name == big.name and sess.seq_source.object_name == mug.name
+        # the substituted points lie on the big mug, in the original mug's frame
+        from contact_edit_ext.contact_edit.mesh import SurfaceMesh
+        big_local = SurfaceMesh(sess.seq.object_vertices, sess.seq.object_faces)
+        import igl
+        P = np.concatenate([p for p in sess.transferred.object_local if len(p)])
+        d = np.sqrt(igl.point_mesh_squared_distance(P, big_local.V, big_local.F)[0])
+        assert d.max() < 1e-6
+    finally:
+        s.substitute = None
+        bpy.data.objects.remove(big)
