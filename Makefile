@@ -19,7 +19,7 @@ demo: $(STAMP)
 	$(PY) scripts/demo.py --out out
 
 test: $(STAMP)
-	$(PY) -m pytest -q tests
+	$(PY) -m pytest -q -n 2 --dist loadgroup tests
 
 test-blender: $(STAMP)
 	$(PY) -m pytest -q tests/blender

@@ -72,9 +72,24 @@ def main(argv=None):
     args = ap.parse_args(argv)
     cache = pathlib.Path(args.cache)
     cache.mkdir(parents=True, exist_ok=True)
-    stage = ROOT / "build" / "stage"
-    if stage.exists():
-        shutil.rmtree(stage)
+    import tempfile
+    try:
+        import fcntl
+    except ImportError:                  # Windows: no lock (one build at a time there)
+        fcntl = None
+    (ROOT / "build").mkdir(exist_ok=True)
+    # a stage of its own and the wheel cache locked: builds may run side by side (pytest -n 2)
+    stage = pathlib.Path(tempfile.mkdtemp(prefix="stage_", dir=ROOT / "build")) / "contact_edit"
+    with open(cache / ".lock", "w") as lock:
+        if fcntl is not None:
+            fcntl.flock(lock, fcntl.LOCK_EX)
+        try:
+            return _build(args, cache, stage)
+        finally:
+            shutil.rmtree(stage.parent, ignore_errors=True)
+
+
+def _build(args, cache, stage):
     shutil.copytree(ROOT, stage, ignore=lambda d, names: [n for n in names if n in EXCLUDE or n.endswith(".pyc")
                                                           or n.endswith(".blend1")])
     (stage / "wheels").mkdir()

@@ -7,3 +7,18 @@ sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / "scripts"))
 from extpath import load_extension  # noqa: E402
 
 load_extension()
+
+
+def pytest_collection_modifyitems(config, items):
+    """For ``pytest -n 2 --dist loadgroup`` (make test): every test module is
+    one group (its module fixtures are built once, in one worker), and the
+    whole real-Blender tier is a single group (its windows run one at a
+    time, never two Xvfb sessions competing for the CPU)."""
+    import pytest
+    root = pathlib.Path(__file__).resolve().parent
+    for item in items:
+        if item.get_closest_marker("xdist_group"):
+            continue
+        path = pathlib.Path(item.path).resolve()
+        group = "blender" if root / "blender" in path.parents else str(path.relative_to(root))
+        item.add_marker(pytest.mark.xdist_group(group))
