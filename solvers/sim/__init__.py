@@ -5,6 +5,7 @@ colliders, objects as free convex bodies, a ground plane, MJCF export.
 See docs/sim.md."""
 from .export import export_mjcf
 from .objects import SimObject, SimSettings
-from .scene import SimScene, build_scene
+from .scene import SimScene, build_scene, load_scene, scene_from_model
 
-__all__ = ["SimObject", "SimScene", "SimSettings", "build_scene", "export_mjcf"]
+__all__ = ["SimObject", "SimScene", "SimSettings", "build_scene", "export_mjcf", "load_scene",
+           "scene_from_model"]

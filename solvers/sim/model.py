@@ -21,13 +21,22 @@ World space, scene units = metres, radians.  Structure (``add_hand``):
   Blender's basis is T(loc) @ R(rot)).  A nonzero locked rotation channel
   after a DOF hinge gets its own jointless sub-body.  qpos = theta for
   hinges, qpos = theta x (world length of the bone's unit location axis) for
-  slides (``Joint.scale``).  Joint ranges = the DOF bounds.
+  slides (``Joint.scale``).  Joint ranges = the DOF bounds, their limits
+  as stiff as MuJoCo allows (``SimSettings.solref_limit``, ``solimp_limit``).
 * position actuators (PD) per DOF, control = the qpos target.
+* coupled channels (a rig DOF's ``drives``: URDF mimic, MuJoCo joint
+  equalities, fitted closed loops) get their own unlimited hinge / slide
+  without an actuator, tied to the driver's joint by a MuJoCo joint
+  equality ``q_driven = sum c_i q_driver^i`` (the rig's polynomial in qpos
+  units, degree <= 4), as stiff as the joint limits.  The reference frames
+  are taken with every channel at 0 (coupled ones too), so qpos = 0 is the
+  channel-zero pose and qpos = the channel values reproduces the rig.
 * collision hulls from the skin in the bone's body frame: skin vertices
   split by dominant bone weight, ``hulls.region_hulls`` per bone; for a
   :class:`~solvers.wrapper.RigidPartsRig` the parts themselves.  Geometry is
   taken at theta = 0 (the model's reference pose).
 """
+import copy
 from dataclasses import dataclass
 
 import mujoco
@@ -46,6 +55,18 @@ class Joint:
     name: str
     scale: float
     actuator: str
+
+
+@dataclass
+class CoupledJoint:
+    """The joint of a coupled channel: its name, the driving DOF's index
+    and ``poly`` (5,) the coupling in qpos units: q = sum poly[i] q_driver^i."""
+    name: str
+    driver: int
+    poly: tuple
+
+
+MAX_DEGREE = 4                      # MuJoCo's joint equality: polycoef of 5 values
 
 
 def rigid(A):
@@ -75,14 +96,22 @@ def _range(lo, hi, scale):
     return False, [0.0, 0.0]
 
 
-def _add_joint(spec, body, name, jtype, axis, lo, hi, scale, kp, kv, damping, armature):
+def _add_joint(spec, body, name, jtype, axis, lo, hi, scale, kp, kv, damping, armature, settings=None):
+    """A joint with its range (DOF bounds lo, hi x ``scale``; the limit's
+    solref / solimp from ``settings``, None: MuJoCo's) and its position
+    actuator (kp, kv; None: no actuator); ctrlrange = the range."""
     limited, rng = _range(lo, hi, scale)
     j = body.add_joint(name=name, type=jtype, axis=np.asarray(axis, float))
     j.limited = mujoco.mjtLimited.mjLIMITED_TRUE if limited else mujoco.mjtLimited.mjLIMITED_FALSE
     if limited:
         j.range = rng
+        if settings is not None:
+            j.solref_limit = settings.joint_limit_solref()
+            j.solimp_limit = np.r_[np.asarray(settings.solimp_limit, float), 0.5, 2.0]   # midpoint, power
     j.damping[0] = damping
     j.armature = armature
+    if kp is None:
+        return Joint(name, scale, None)
     act = spec.add_actuator(name=f"{name}.pd", target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
     act.set_to_position(kp=kp, kv=kv)
     if limited:
@@ -91,10 +120,22 @@ def _add_joint(spec, body, name, jtype, axis, lo, hi, scale, kp, kv, damping, ar
     return Joint(name, scale, act.name)
 
 
+def _channel_zero(rig):
+    """The rig with its coupled channels at 0 whatever their drivers (a
+    shallow copy; the rig itself when it has none)."""
+    if not getattr(rig, "driven", None):
+        return rig
+    out = copy.copy(rig)
+    out._poly = [np.zeros(1) for _ in rig._poly]
+    return out
+
+
 def reference_frames(rig):
-    """(J (B, 4, 4), P (B, 4, 4)) at theta = 0, world space: J_b the frame in
-    which bone b's channels act (parent pose @ rest offset, locked location
-    applied), P_b = arm_world @ pose_b the posed bone frame."""
+    """(J (B, 4, 4), P (B, 4, 4)) at theta = 0 with the coupled channels at
+    0 too, world space: J_b the frame in which bone b's channels act
+    (parent pose @ rest offset, locked location applied), P_b = arm_world @
+    pose_b the posed bone frame."""
+    rig = _channel_zero(rig)
     theta = np.zeros(rig.D)
     pose, _ = rig._fk(theta)
     loc, _, _ = rig.channels(theta)
@@ -111,7 +152,8 @@ def reference_frames(rig):
 def add_hand(spec, rig, settings):
     """Add the rig under the world body.  Returns (dof_joints [Joint] per DOF,
     base_joints [Joint] x 6, bone_bodies [name] per bone, model frames
-    F0 (B, 4, 4): the bone body frames at qpos = 0, world)."""
+    F0 (B, 4, 4): the bone body frames at qpos = 0, world, coupled
+    [CoupledJoint] per coupled channel)."""
     J, _ = reference_frames(rig)
     s = settings
     root = int(np.flatnonzero(rig.parent < 0)[0])
@@ -134,6 +176,9 @@ def add_hand(spec, rig, settings):
     dof_of = {}
     for k, d in enumerate(rig.dofs):
         dof_of[(d.bone, d.kind, d.axis)] = k
+    driven = getattr(rig, "driven", [])
+    driven_of = {(c.bone, c.kind, c.axis): (i, c) for i, c in enumerate(driven)}
+    coupled_joints = [None] * len(driven)
     for b, bname in enumerate(rig.names):
         p = rig.parent[b]
         parent_body, parent_frame = (base, F0_base) if p < 0 else (bodies[p], F0[p])
@@ -144,13 +189,19 @@ def add_hand(spec, rig, settings):
         frame, local, has_joints = Rj.copy(), rel, False
         for a in range(3):                                   # slides: T(loc) before R(rot)
             k = dof_of.get((b, "loc", a))
-            if k is None:
+            if k is None and (b, "loc", a) not in driven_of:
                 continue
             col = Rj[:3, :3].T @ (J[b][:3, :3] @ np.eye(3)[a])
             scale = float(np.linalg.norm(col))
-            dof_joints[k] = _add_joint(spec, body, f"dof.{k}.{rig.dofs[k].name}", mujoco.mjtJoint.mjJNT_SLIDE,
-                                       col / scale, rig.lower[k], rig.upper[k], scale, s.kp_slide,
-                                       s.kv_slide, s.damping, s.armature)
+            if k is None:
+                i, ch = driven_of[(b, "loc", a)]
+                coupled_joints[i] = _add_joint(spec, body, f"coupled.{i}.{ch.name}", mujoco.mjtJoint.mjJNT_SLIDE,
+                                               col / scale, -np.inf, np.inf, scale, None, None, s.damping,
+                                               s.armature)
+            else:
+                dof_joints[k] = _add_joint(spec, body, f"dof.{k}.{rig.dofs[k].name}", mujoco.mjtJoint.mjJNT_SLIDE,
+                                           col / scale, rig.lower[k], rig.upper[k], scale, s.kp_slide,
+                                           s.kv_slide, s.damping, s.armature, s)
             has_joints = True
         for c in rig.order[b][::-1]:                         # hinges: C, B, A for Blender 'ABC'
             a = AXES.index(c)
@@ -158,7 +209,14 @@ def add_hand(spec, rig, settings):
             if k is not None:
                 dof_joints[k] = _add_joint(spec, body, f"dof.{k}.{rig.dofs[k].name}", mujoco.mjtJoint.mjJNT_HINGE,
                                            np.eye(3)[a], rig.lower[k], rig.upper[k], 1.0, s.kp, s.kv,
-                                           s.damping, s.armature)
+                                           s.damping, s.armature, s)
+                has_joints = True
+                continue
+            if (b, "rot", a) in driven_of:
+                i, ch = driven_of[(b, "rot", a)]
+                coupled_joints[i] = _add_joint(spec, body, f"coupled.{i}.{ch.name}", mujoco.mjtJoint.mjJNT_HINGE,
+                                               np.eye(3)[a], -np.inf, np.inf, 1.0, None, None, s.damping,
+                                               s.armature)
                 has_joints = True
                 continue
             angle = float(rig.rot0[b, a])
@@ -175,12 +233,33 @@ def add_hand(spec, rig, settings):
             frame = frame @ Ra
         bodies[b], names[b], F0[b] = body, body.name, frame
     _add_colliders(spec, rig, bodies, F0, settings)
-    return dof_joints, base_joints, names, F0
+    coupled = [_add_coupling(spec, rig, i, j, dof_joints, s) for i, j in enumerate(coupled_joints)]
+    return dof_joints, base_joints, names, F0, coupled
+
+
+def _add_coupling(spec, rig, i, joint, dof_joints, settings):
+    """The joint equality tying coupled channel i's ``joint`` to its driver:
+    the rig's polynomial in qpos units (q = s_c x P(q_driver / s_driver))."""
+    c, k = rig.driven[i], int(rig._driver[i])
+    coef = np.trim_zeros(np.asarray(c.polycoef, float), "b")
+    if len(coef) > MAX_DEGREE + 1:
+        raise ContactEditError(f"The coupling of {c.name} on {rig.dofs[k].name} is a degree-{len(coef) - 1} "
+                               f"polynomial: MuJoCo couples joints by polynomials up to degree {MAX_DEGREE}")
+    poly = np.zeros(MAX_DEGREE + 1)
+    poly[:len(coef)] = joint.scale * coef / dof_joints[k].scale ** np.arange(len(coef))
+    eq = spec.add_equality(name=f"{joint.name}.coupling", type=mujoco.mjtEq.mjEQ_JOINT,
+                           objtype=mujoco.mjtObj.mjOBJ_JOINT, name1=joint.name, name2=dof_joints[k].name)
+    eq.data[:MAX_DEGREE + 1] = poly
+    eq.solref = settings.joint_limit_solref()
+    eq.solimp = np.r_[np.asarray(settings.solimp_limit, float), 0.5, 2.0]
+    return CoupledJoint(joint.name, k, tuple(map(float, poly)))
 
 
 def _add_colliders(spec, rig, bodies, F0, settings):
-    """Hull mesh geoms per bone body, in the body frames F0 (theta = 0)."""
+    """Hull mesh geoms per bone body, in the body frames F0 (theta = 0, the
+    coupled channels at 0 as F0)."""
     s = settings
+    rig = _channel_zero(rig)
     parts = getattr(rig, "parts", None)
     if parts is not None:
         K, _ = rig.skin_matrices(np.zeros(rig.D))

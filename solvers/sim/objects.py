@@ -45,6 +45,15 @@ class SimSettings:
       normal constraint impedance; > 1 makes elliptic-cone contacts slip
       less), ``noslip_iterations`` (the noslip post-solver, 0: off),
       ``solref`` (time constant s, damping ratio) of every contact;
+    * ``solref_limit`` (time constant s, damping ratio) of every joint
+      limit (the DOF bounds); None (default): ``(2 x timestep, 1)``, the
+      stiffest limit MuJoCo integrates stably.  MuJoCo's own default
+      (0.02 s) let the squeezed fingers of the default mug grasp overshoot
+      their bounds by 0.05 rad, which Blender's Limit Rotation constraints
+      then clamp in a bake; ``solimp_limit`` (dmin, dmax, width m or rad)
+      the limits' impedance (MuJoCo's default 0.9, 0.95, 0.001 gives way
+      more: with both defaults here the mug's largest overshoot is
+      0.0015 rad, 0.005 rad with MuJoCo's solimp);
     * ``kp``/``kv`` position-actuator gains per rotation DOF (N m/rad,
       N m s/rad) and per location DOF (``kp_slide``/``kv_slide``: N/m, N s/m);
       ``damping`` (N m s/rad) and ``armature`` (kg m^2) per DOF joint;
@@ -65,6 +74,8 @@ class SimSettings:
     impratio: float = 10.0
     noslip_iterations: int = 3
     solref: tuple = (0.02, 1.0)
+    solref_limit: tuple = None
+    solimp_limit: tuple = (0.99, 0.999, 0.001)
     kp: float = 6.0
     kv: float = 0.03
     kp_slide: float = 1000.0
@@ -96,9 +107,23 @@ class SimSettings:
             raise ContactEditError("impratio must be >= 1 and noslip_iterations >= 0")
         if len(self.solref) != 2 or not self.solref[0] > 0:
             raise ContactEditError("Contact solref needs (time constant > 0 s, damping ratio)")
+        lim = self.joint_limit_solref()
+        if len(lim) != 2 or not (np.isfinite(lim).all() and lim[0] > 0 and lim[1] > 0):
+            raise ContactEditError("Joint limit solref_limit needs (time constant > 0 s, damping ratio > 0)")
+        imp = np.asarray(self.solimp_limit, float).reshape(-1)
+        if len(imp) != 3 or not (0 < imp[0] <= imp[1] < 1 and imp[2] > 0):
+            raise ContactEditError("Joint limit solimp_limit needs (dmin, dmax, width) with "
+                                   "0 < dmin <= dmax < 1 and width > 0")
         if self.max_hull_vertices < 4:
             raise ContactEditError("A collision hull needs at least 4 vertices")
         return self
+
+    def joint_limit_solref(self):
+        """(time constant s, damping ratio) of the joint limits:
+        ``solref_limit``, or (2 x timestep, 1) when it is None."""
+        if self.solref_limit is None:
+            return np.array([2.0 * self.timestep, 1.0])
+        return np.asarray(self.solref_limit, float).reshape(-1)
 
     def apply(self, spec):
         """Global options on an MjSpec."""

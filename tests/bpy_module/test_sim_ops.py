@@ -168,6 +168,24 @@ def test_bake_keys_match_the_mujoco_states(solved, tmp_path, mode, frames):
         X = sc.pose_matrix(mug_poses[k]) @ r.offset["CE_Mug"]
         errs["object"] = max(errs["object"], np.abs(np.array(mug.matrix_world) - X).max())
     assert errs["theta"] < 1e-6 and errs["frames"] < 1e-6 and errs["object"] < 1e-6, errs
+    # the stiff joint limits (SimSettings.solref_limit / solimp_limit) keep MuJoCo within a few
+    # mrad of the bounds (MuJoCo's default limits: 0.05 rad on this grasp), so the evaluated,
+    # constrained pose is the MuJoCo state clamped to the bounds, and within 0.2 mm of MuJoCo's
+    from contact_edit_ext.solvers.sim.model import rig_frames
+    assert rep["limit_excess_rad"] < 0.004
+    for pb in arm.pose.bones:
+        for c in pb.constraints:
+            c.mute = False
+    clamp = {"frames": 0.0, "mujoco_m": 0.0}
+    for k in range(frames):
+        scene.frame_set(3 + k)
+        BL = blender_bone_frames(arm, rig.names)
+        want = rig_frames(rig, np.clip(expect[k], rig.lower, rig.upper))
+        clamp["frames"] = max(clamp["frames"], np.abs(want - BL).max())
+        d.qpos[:] = qpos[k]
+        mujoco.mj_kinematics(r.sim.model, d)
+        clamp["mujoco_m"] = max(clamp["mujoco_m"], np.abs(r.sim.bone_frames(d)[:, :3, 3] - BL[:, :3, 3]).max())
+    assert clamp["frames"] < 1e-6 and clamp["mujoco_m"] < 2e-4, clamp
 
 
 def test_base_folds_into_the_root_bone_exactly(solved):
@@ -266,6 +284,29 @@ def test_hold_test_operator_writes_the_report_schema(solved, tmp_path):
         assert set(p) >= {"name", "verdict", "displacement_m", "rotation_deg", "contacts", "max_penetration_m"}
         assert p["verdict"] in ("held", "slipped", "dropped")
     assert json.loads(settings(bpy.context).last_report)["phases"] == rep["phases"]
+
+
+def test_exported_mjcf_holds_the_mug_the_same(solved, tmp_path):
+    """sim_export's XML, reloaded standalone (solvers.sim.scene.load_scene:
+    the maps, settings and grasp from the file alone), gives sim_hold_test's
+    verdicts per phase, displacements to 1 mm and rotations to 1 deg."""
+    from contact_edit_ext.operators.sim.settings import hold_settings
+    from contact_edit_ext.solvers.sim.hold import hold_test
+    from contact_edit_ext.solvers.sim.scene import load_scene
+    load(solved)
+    xml, rep_path = tmp_path / "mug.xml", tmp_path / "hold.json"
+    assert bpy.ops.contact_edit.sim_export(**NAMES, filepath=str(xml)) == {"FINISHED"}
+    assert bpy.ops.contact_edit.sim_hold_test(**NAMES, report_path=str(rep_path)) == {"FINISHED"}
+    rep = json.loads(rep_path.read_text())
+    again = load_scene(xml)
+    assert list(again.object_qpos) == ["CE_Mug"] and again.settings == read_now().sim.settings
+    r = hold_test(again, again.theta, "CE_Mug", hold_settings(settings(bpy.context)), record=False)
+    assert rep["held"] and r.held
+    assert [p.verdict for p in r.phases] == [p["verdict"] for p in rep["phases"]]
+    np.testing.assert_allclose([p.displacement_m for p in r.phases],
+                               [p["displacement_m"] for p in rep["phases"]], atol=1e-3)
+    np.testing.assert_allclose([p.rotation_deg for p in r.phases], [p["rotation_deg"] for p in rep["phases"]],
+                               atol=1.0)
 
 
 def _modal_hold_op(**props):

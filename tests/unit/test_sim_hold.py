@@ -153,17 +153,25 @@ def test_bad_input():
 
 
 def test_exported_mjcf_gives_the_same_verdicts(tmp_path):
-    """The scene written by export_mjcf, reloaded standalone, holds the box
-    the same way (6-digit XML: displacements agree to a fraction of a mm)."""
-    import dataclasses
-
+    """The scene written by export_mjcf, reloaded standalone (load_scene:
+    the XML alone, no rig), holds the box the same way: same verdicts,
+    displacements to a fraction of a mm (6-digit XML); without friction
+    both drop it."""
     from contact_edit_ext.solvers.sim import export_mjcf
-    sc = scene()
-    m2 = mujoco.MjModel.from_xml_path(str(export_mjcf(sc, tmp_path / "gripper.xml")))
-    assert (m2.opt.impratio, m2.opt.noslip_iterations) == (sc.model.opt.impratio, sc.model.opt.noslip_iterations)
-    again = dataclasses.replace(sc, model=m2, data=mujoco.MjData(m2))
+    from contact_edit_ext.solvers.sim.scene import load_scene
     s = HoldSettings(disturb=("+x", "-z"), record_fps=None)
-    a, b = hold_test(sc, SOLVED, "box", s), hold_test(again, SOLVED, "box", s)
-    assert [p.verdict for p in a.phases] == [p.verdict for p in b.phases] == ["held"] * 5
-    np.testing.assert_allclose([p.displacement_m for p in b.phases], [p.displacement_m for p in a.phases],
-                               atol=2e-4)
+    for friction, verdicts in (((1.0, 0.005, 0.0001), ["held"] * 5),
+                               ((0.0, 0.0, 0.0), None)):
+        sc = scene(friction=friction)
+        again = load_scene(export_mjcf(sc, tmp_path / "gripper.xml"))       # theta from the keyframe
+        assert (again.model.opt.impratio, again.model.opt.noslip_iterations) == (10.0, 3)
+        a, b = hold_test(sc, SOLVED, "box", s), hold_test(again, again.theta, "box", s)
+        assert [p.verdict for p in a.phases] == [p.verdict for p in b.phases]
+        if verdicts is not None:
+            assert [p.verdict for p in a.phases] == verdicts
+            np.testing.assert_allclose([p.displacement_m for p in b.phases],
+                                       [p.displacement_m for p in a.phases], atol=2e-4)
+            np.testing.assert_allclose([p.rotation_deg for p in b.phases],
+                                       [p.rotation_deg for p in a.phases], atol=0.2)
+        else:
+            assert a.verdict("lift") == b.verdict("lift") == "dropped"

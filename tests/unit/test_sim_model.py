@@ -1,7 +1,8 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Scene -> MuJoCo model (solvers.sim): body frames = the rig's posed bone
 frames, joints/actuators per DOF + floating base, skin hulls, objects, ground,
-a short rollout, MJCF export round trip."""
+a short rollout, stiff joint limits, MJCF export round trip and the scene
+rebuilt from a reloaded export (scene_from_model / load_scene)."""
 import mujoco
 import numpy as np
 import pytest
@@ -13,6 +14,7 @@ from contact_edit_ext.solvers.rig import Skeleton
 from contact_edit_ext.solvers.sim import SimObject, SimSettings, build_scene, export_mjcf
 from contact_edit_ext.solvers.sim.hulls import bounded_hull, hull_volume, region_hulls
 from contact_edit_ext.solvers.sim.model import rig_frames
+from contact_edit_ext.solvers.sim.scene import load_scene, read_scene_map, scene_from_model
 from contact_edit_ext.solvers.wrapper import Part, RigidPartsRig
 
 
@@ -208,3 +210,161 @@ def test_input_errors():
         build_scene(rig, np.zeros(rig.D), settings=SimSettings(condim=2))
     with pytest.raises(ContactEditError, match="Pose vector"):
         build_scene(rig, np.zeros(rig.D + 1))
+
+
+def _pushed_past_bound(settings, torque=0.05, steps=250):
+    """(max, final) overshoot (rad) of the finger's p2 flexion held at its
+    upper bound while ``torque`` N m pushes it further for ``steps`` steps
+    (the actuator's ctrlrange stops at the bound: only the limit resists)."""
+    rig = finger_rig()
+    sc = build_scene(rig, np.zeros(rig.D), settings=settings)
+    m, d = sc.model, sc.data
+    k = [i for i, dof in enumerate(rig.dofs) if dof.name == "p2.rot.X"][0]
+    theta = np.zeros(rig.D)
+    theta[k] = rig.upper[k]
+    sc.set_pose(theta)
+    d.qfrc_applied[m.jnt_dofadr[sc.dof_joint[k]]] = torque
+    over = np.empty(steps)
+    for i in range(steps):
+        mujoco.mj_step(m, d)
+        over[i] = d.qpos[sc.dof_qpos[k]] - rig.upper[k]
+    return over.max(), over[-1]
+
+
+def test_joint_limits_are_stiff():
+    """The DOF limits use solref_limit (default 2 x timestep, 1) and
+    solimp_limit; the base is unlimited.  A finger joint pushed past its
+    bound stays within ~1e-4 rad of it (MuJoCo's own limit defaults:
+    4.5e-3 rad, what Blender's Limit Rotation constraints then clamp)."""
+    rig = finger_rig()
+    s = SimSettings(timestep=0.001)
+    m = build_scene(rig, np.zeros(rig.D), settings=s).model
+    lim = m.jnt_limited.astype(bool)
+    np.testing.assert_allclose(m.jnt_solref[lim], [[0.002, 1.0]] * lim.sum())
+    np.testing.assert_allclose(m.jnt_solimp[lim, :3], [[0.99, 0.999, 0.001]] * lim.sum())
+    m = build_scene(rig, np.zeros(rig.D), settings=SimSettings(solref_limit=(0.01, 0.8))).model
+    np.testing.assert_allclose(m.jnt_solref[m.jnt_limited.astype(bool)], [[0.01, 0.8]] * lim.sum())
+    peak, final = _pushed_past_bound(SimSettings())
+    assert peak < 2.5e-3 and final < 3e-4
+    soft_peak, soft_final = _pushed_past_bound(SimSettings(solref_limit=(0.02, 1.0),
+                                                           solimp_limit=(0.9, 0.95, 0.001)))
+    assert soft_final > 10 * final and soft_peak > 3 * peak
+    with pytest.raises(ContactEditError, match="solref_limit"):
+        SimSettings(solref_limit=(0.0, 1.0)).check()
+    with pytest.raises(ContactEditError, match="solimp_limit"):
+        SimSettings(solimp_limit=(0.99, 0.9, 0.001)).check()
+
+
+def test_scene_from_a_reloaded_export(tmp_path):
+    """load_scene rebuilds every map of the built scene from the exported
+    XML alone (the contact_edit.map text), poses it at the keyframe's grasp,
+    and reads back the stored settings; models without the map, or edited
+    so a named body is gone, are refused with a readable message."""
+    rig = finger_rig(arm_world=_arm_world(0.7))                 # slides with scale 0.7
+    ball = trimesh.creation.icosphere(subdivisions=1, radius=0.02)
+    table = trimesh.creation.box(extents=(0.3, 0.3, 0.02))
+    theta = _random_thetas(rig, 1, seed=11)[0]
+    s = SimSettings(friction=(0.8, 0.004, 0.0001), ground_height=-0.2, solref_limit=(0.006, 0.9))
+    scene = build_scene(rig, theta, objects=[SimObject("ball", np.asarray(ball.vertices) + [0.1, 0.0, 0.3]),
+                                             SimObject("table", np.asarray(table.vertices) - [0, 0, 0.1],
+                                                       static=True)], settings=s)
+    path = export_mjcf(scene, tmp_path / "scene.xml")
+    again = load_scene(path)
+    for name in ("dof_qpos", "dof_joint", "dof_actuator", "base_qpos", "base_joint", "base_actuator",
+                 "bone_body", "root_dofs"):
+        np.testing.assert_array_equal(getattr(again, name), getattr(scene, name), err_msg=name)
+    np.testing.assert_array_equal(again.dof_scale, scene.dof_scale)           # exact: stored as JSON
+    assert not np.all(scene.dof_scale == 1.0)
+    assert again.bone_names == scene.bone_names and again.root_bone == scene.root_bone
+    assert again.object_qpos == scene.object_qpos == {"ball": again.object_qpos["ball"]}
+    assert again.object_body == scene.object_body and again.object_volume == scene.object_volume
+    assert again.settings == s
+    np.testing.assert_allclose(again.theta, theta, atol=1e-5)                 # the keyframe, 6 digits
+    np.testing.assert_allclose(again.bone_frames(), scene.bone_frames(), atol=2e-5)
+    np.testing.assert_allclose(again.model.jnt_solref, scene.model.jnt_solref, atol=1e-9)
+    assert export_mjcf(again, tmp_path / "again.xml").read_text().count("<joint") \
+        == path.read_text().count("<joint")                                  # exportable again
+    # a model without the map
+    plain = mujoco.MjModel.from_xml_string("<mujoco><worldbody><geom size='0.1'/></worldbody></mujoco>")
+    with pytest.raises(ContactEditError, match="not built or exported by ContactEdit"):
+        scene_from_model(plain)
+    assert scene.bone_names[-1] == "bone.p2"
+    edited = path.read_text().replace('name="bone.p2"', 'name="renamed"')
+    (tmp_path / "edited.xml").write_text(edited)
+    with pytest.raises(ContactEditError, match=r"lacks the bone bodies \['bone.p2'\]"):
+        load_scene(tmp_path / "edited.xml")
+    with pytest.raises(ContactEditError, match="No MJCF file"):
+        load_scene(tmp_path / "missing.xml")
+    assert read_scene_map(scene.model)["version"] == 1
+
+
+def _coupled_finger(arm_world):
+    """The finger with p2's flexion following p1's (p2 = 0.1 + 0.8 a - 0.3
+    a^2, a nonlinear coupling, as a fitted closed loop) and p0 sliding along
+    its Y by 1 cm per radian of its abduction (a mimic slide)."""
+    from contact_edit_ext.solvers.rig import Coupled, Dof, Rig
+    f = finger_rig(arm_world=arm_world)
+    names = [d.name for d in f.dofs]
+    drop = names.index("p3.rot.X")
+    extra = {names.index("p2.rot.X"): (Coupled(3, "rot", 0, "p2.flex", (0.1, 0.8, -0.3)),),
+             names.index("p1.rot.Z"): (Coupled(1, "loc", 1, "p0.slide", (0.0, 0.01)),)}
+    keep = [k for k in range(f.D) if k != drop]
+    dofs = [Dof(f.dofs[k].bone, f.dofs[k].kind, f.dofs[k].axis, f.dofs[k].name, extra.get(k, ())) for k in keep]
+    return Rig(f.names, f.parent, f.rest, f.order, f.loc0, f.rot0, f.scale0, dofs, f.lower[keep], f.upper[keep],
+               f.rest_theta[keep], f.arm_world, f.X, f.N, f.W, faces=f.faces)
+
+
+def test_coupled_channels_are_joint_equalities(tmp_path):
+    """A coupled channel is its own joint tied to its driver by a MuJoCo
+    joint equality (the polynomial in qpos units): posed at theta the model
+    gives the rig's bone frames (coupled bones included, 1e-9), the
+    equality's residual is 0 there, and under the actuators the coupled
+    joints follow their drivers (to 1e-4 of the polynomial at rest); the
+    export keeps the couplings."""
+    rig = _coupled_finger(_arm_world(0.7))
+    assert [c.name for c in rig.driven] == ["p0.slide", "p2.flex"]
+    scene = build_scene(rig, np.zeros(rig.D))
+    m = scene.model
+    assert m.neq == 2 and (m.eq_type == mujoco.mjtEq.mjEQ_JOINT).all()
+    assert len(scene.coupled_qpos) == 2 and m.nu == rig.D + 6              # no actuator on a coupled joint
+    slide = list(scene.coupled_dof).index([d.name for d in rig.dofs].index("p1.rot.Z"))
+    np.testing.assert_allclose(scene.coupled_poly[slide], [0, 0.01 * 0.7, 0, 0, 0], atol=1e-15)
+    for theta in _random_thetas(rig, 10, seed=8):
+        scene.set_pose(theta)
+        np.testing.assert_allclose(scene.bone_frames(), rig_frames(rig, theta), atol=1e-9, rtol=0)
+        mujoco.mj_forward(m, scene.data)
+        eq = scene.data.efc_type == mujoco.mjtConstraint.mjCNSTR_EQUALITY
+        assert eq.sum() == 2 and np.abs(scene.data.efc_pos[eq]).max() < 1e-12
+    # simulate: the actuators move the finger DOFs (the wrist held), the equalities carry the
+    # coupled joints: within 0.1 rad while the drivers swing, to 1e-4 at the end, stable
+    a, b = _random_thetas(rig, 2, seed=9)
+    b[:6] = a[:6]
+    scene.set_pose(a)
+    d = scene.data
+    d.ctrl[:] = scene.ctrl(b)
+    lag = np.empty(300)
+    for i in range(300):
+        mujoco.mj_step(m, d)
+        q = d.qpos
+        want = (scene.coupled_poly * q[scene.dof_qpos[scene.coupled_dof]][:, None] ** np.arange(5)).sum(1)
+        lag[i] = np.abs(q[scene.coupled_qpos] - want).max()
+    assert d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number == 0                      # no reset
+    assert np.abs(d.qpos[scene.dof_qpos] - a * scene.dof_scale).max() > 0.3              # it moved
+    assert lag.max() < 0.1 and lag[-1] < 1e-4, (lag.max(), lag[-1])
+    again = load_scene(export_mjcf(scene, tmp_path / "coupled.xml"))
+    np.testing.assert_array_equal(again.coupled_qpos, scene.coupled_qpos)
+    np.testing.assert_array_equal(again.coupled_joint, scene.coupled_joint)
+    assert [again.model.joint(int(j)).name for j in again.coupled_joint] == ["coupled.0.p0.slide",
+                                                                             "coupled.1.p2.flex"]
+    np.testing.assert_allclose(again.coupled_poly, scene.coupled_poly, rtol=1e-5)
+    assert again.model.neq == 2
+    # MuJoCo's joint equality is a polynomial of degree <= 4
+    from contact_edit_ext.solvers.rig import Coupled, Dof, Rig
+    f = finger_rig()
+    high = [Dof(d.bone, d.kind, d.axis, d.name, (Coupled(3, "rot", 0, "p2.flex", (0, 1, 0, 0, 0, 0.1)),)
+                if d.name == "p2.rot.X" else ()) for d in f.dofs if d.name != "p3.rot.X"]
+    keep = [k for k, d in enumerate(f.dofs) if d.name != "p3.rot.X"]
+    rig5 = Rig(f.names, f.parent, f.rest, f.order, f.loc0, f.rot0, f.scale0, high, f.lower[keep], f.upper[keep],
+               f.rest_theta[keep], f.arm_world, f.X, f.N, f.W, faces=f.faces)
+    with pytest.raises(ContactEditError, match="degree-5"):
+        build_scene(rig5, np.zeros(rig5.D))
