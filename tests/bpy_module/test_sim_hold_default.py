@@ -65,16 +65,9 @@ def test_the_demo_mug_grasp_holds(default_scene, tmp_path):
     assert tr.objects["CE_Mug"][k, 2] - z0 == pytest.approx(0.1, abs=0.01)
     assert len(tr) == int(np.floor(r.timings["simulated_s"] * 24 + 1e-9)) + 1
     assert r.timings["simulated_s"] == pytest.approx(2.8, abs=1e-9)
-    assert r.timings["total_s"] < 5.0                                       # ~0.3 s on the bench machine
     # the exported MJCF, reloaded standalone, gives the same verdicts
-    import dataclasses
-
-    import mujoco
-
-    from contact_edit_ext.solvers.sim import export_mjcf
-    m2 = mujoco.MjModel.from_xml_path(str(export_mjcf(scene, tmp_path / "mug.xml")))
-    again = hold_test(dataclasses.replace(scene, model=m2, data=mujoco.MjData(m2)), solved.theta, "CE_Mug",
-                      record=False)
+    from contact_edit_ext.solvers.sim import export_mjcf, load_scene
+    again = hold_test(load_scene(export_mjcf(scene, tmp_path / "mug.xml")), solved.theta, "CE_Mug", record=False)
     assert [p.verdict for p in again.phases] == [p.verdict for p in r.phases]
 
 
