@@ -408,7 +408,38 @@ def pair_by_name(s):
             m.source_patch, m.target_patch, m.mode = n, n, "AREA"
 
 
-classes = (*CLASSES, CONTACTEDIT_OT_retarget_annotate)
+class CONTACTEDIT_OT_retarget_preset_save(bpy.types.Operator):
+    """Save the charts and markers of this hand pair (with their patches and vertex groups) as a preset"""
+    bl_idname = "contact_edit.retarget_preset_save"
+    bl_label = "Save Annotations"
+    bl_options = {"REGISTER"}
+    __annotations__ = {"name": StringProperty(name="Name", default="hand pair")}
+
+    @reports_errors
+    def execute(self, context):
+        from . import presets
+        path = presets.save(settings(context), self.name)
+        self.report({"INFO"}, f"Saved the annotations to {path}")
+        return {"FINISHED"}
+
+
+class CONTACTEDIT_OT_retarget_preset_apply(bpy.types.Operator):
+    """Apply saved charts and markers to the same hand pair (same meshes)"""
+    bl_idname = "contact_edit.retarget_preset_apply"
+    bl_label = "Apply Annotations"
+    bl_options = {"REGISTER", "UNDO"}
+    __annotations__ = {"name": StringProperty(name="Name", default="hand pair")}
+
+    @reports_errors
+    def execute(self, context):
+        from . import presets
+        n = presets.apply(settings(context), self.name)
+        self.report({"INFO"}, f"Applied {n} annotation patches")
+        return {"FINISHED"}
+
+
+classes = (*CLASSES, CONTACTEDIT_OT_retarget_annotate, CONTACTEDIT_OT_retarget_preset_save,
+           CONTACTEDIT_OT_retarget_preset_apply)
 
 
 def register():

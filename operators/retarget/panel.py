@@ -60,6 +60,29 @@ def draw_progress(layout):
     box.label(text="Esc: cancel (the scene is put back)", icon="CANCEL")
 
 
+def _options(layout, s):
+    """The pipeline options and weights, in a section closed by default
+    (``layout.panel``, Blender 4.1+) so the panel stays short."""
+    if hasattr(layout, "panel"):
+        header, body = layout.panel("CONTACTEDIT_retarget_options", default_closed=True)
+        header.label(text="Options")
+    else:                                           # pragma: no cover - Blender < 4.1
+        body = layout.box()
+        body.label(text="Options")
+    if body is None:
+        return
+    col = body.column(align=True)
+    col.prop(s, "contact_mode")
+    col.prop(s, "contact_threshold" if s.contact_mode == "DISTANCE" else "pair_cutoff")
+    for p in ("max_pairs", "reference_frame", "n_control", "acc_threshold", "rounds", "workers", "measure_every"):
+        col.prop(s, p)
+    col = body.column(align=True)
+    col.label(text="Weights")
+    for w in ("marker", "distance", "normal", "table", "prior"):
+        col.prop(s, f"weight_{w}")
+    body.prop(s, "result_path")
+
+
 def _step(layout, idname, text, icon="NONE"):
     op = layout.operator(idname, text=text, icon=icon)
     op.use_panel_settings = True
@@ -73,7 +96,6 @@ class CONTACTEDIT_PT_retarget(bpy.types.Panel):
     bl_region_type = "UI"
     bl_category = "ContactEdit"
     bl_parent_id = "CONTACTEDIT_PT_main"
-    bl_options = {"DEFAULT_CLOSED"}
 
     def draw(self, context):
         s = settings(context)
@@ -108,21 +130,10 @@ class CONTACTEDIT_PT_retarget(bpy.types.Panel):
             op = c.operator("contact_edit.retarget_list_edit", text="", icon=ic)
             op.which, op.action = "MARKERS", a
         box.operator("contact_edit.retarget_annotate", icon="BONE_DATA")
-        box = layout.box()
-        box.label(text="Options")
-        col = box.column(align=True)
-        col.prop(s, "contact_mode")
-        col.prop(s, "contact_threshold" if s.contact_mode == "DISTANCE" else "pair_cutoff")
-        col.prop(s, "reference_frame")
-        col.prop(s, "n_control")
-        col.prop(s, "acc_threshold")
-        col.prop(s, "rounds")
-        col.prop(s, "workers")
-        col = box.column(align=True)
-        col.label(text="Weights")
-        for w in ("marker", "distance", "normal", "table", "prior"):
-            col.prop(s, f"weight_{w}")
-        box.prop(s, "result_path")
+        r = box.row(align=True)
+        r.operator("contact_edit.retarget_preset_save", text="Save", icon="FILE_TICK")
+        r.operator("contact_edit.retarget_preset_apply", text="Apply", icon="IMPORT")
+        _options(layout, s)
         col = layout.column(align=True)
         r = col.row(align=True)
         _step(r, "contact_edit.retarget_extract_contacts", "Contacts")

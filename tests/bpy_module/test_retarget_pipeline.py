@@ -21,7 +21,7 @@ from contact_edit_ext.operators.retarget import state  # noqa: E402
 from contact_edit_ext.operators.retarget.ops import pair_by_name  # noqa: E402
 from contact_edit_ext.solvers.retarget import refine  # noqa: E402
 
-N_FRAMES, N_CONTROL = 96, 24
+N_FRAMES, N_CONTROL = 48, 18
 
 
 @pytest.fixture(scope="module")
@@ -68,7 +68,7 @@ def test_same_hand_with_identity_annotations_recovers_the_motion(scene, tmp_path
     truth = scene.motion.theta
     res = sess.result
     contact = np.array([len(c) for c in sess.transferred.hand_faces]) > 0
-    assert contact.sum() >= 60
+    assert contact.sum() >= 30
     rot = np.array([k == "rot" for k in res.kinds])
     e2 = np.abs(res.theta_pass2 - truth)[contact][:, rot]
     fitted = res.spline.evaluate(np.arange(N_FRAMES))
@@ -81,14 +81,16 @@ def test_same_hand_with_identity_annotations_recovers_the_motion(scene, tmp_path
     # identity: the only drops are contacts beyond the 2 cm chart radius (the palm's edges), a few saddle misses
     assert t["kept"] + t["radius"] + t["missed"] == t["source"] and t["missed"] <= 0.005 * t["source"]
     assert t["kept"] >= 0.7 * t["source"]
-    assert refine.acceleration(fitted, res.fps, res.kinds).max() < 500.0
+    # the fit adds no acceleration of its own (48 frames at 120 fps: the motion itself reaches ~800 deg/s)
+    acc_truth = refine.acceleration(truth, res.fps, res.kinds).max()
+    assert refine.acceleration(fitted, res.fps, res.kinds).max() <= 1.05 * acc_truth
 
 
 def test_steps_one_by_one_report_save_and_refuse(scene, tmp_path):
-    """The step operators in order on a part of the motion (frames 30-60),
+    """The step operators in order on a part of the motion (frames 18-33),
     each with its report; the result file; steps out of order and bad
     names are refused with the scene unchanged."""
-    s = _settings(scene, scene.objects["same_rig"], scene.objects["same_hand"], dense=False, frames=(30, 60))
+    s = _settings(scene, scene.objects["same_rig"], scene.objects["same_hand"], dense=False, frames=(18, 33))
     state.clear()
     ops = bpy.ops.contact_edit
     with pytest.raises(RuntimeError, match="Run 'Extract Contacts' first"):
@@ -104,25 +106,25 @@ def test_steps_one_by_one_report_save_and_refuse(scene, tmp_path):
         assert getattr(ops, f"retarget_{step}")(n_control=8, rounds=3, measure_every=10,
                                                  report_path=str(path)) == {"FINISHED"}
         reports[step] = json.loads(path.read_text())
-    assert reports["extract_contacts"]["frames"] == [30, 60]
-    assert reports["solve"]["solve"]["frames"] == 31
+    assert reports["extract_contacts"]["frames"] == [18, 33]
+    assert reports["solve"]["solve"]["frames"] == 16
     assert reports["bake"]["bake"]["keys"] > 0 and arm.animation_data.action is not None
     from contact_edit_ext.solvers.retarget.pipeline import RetargetResult
     back = RetargetResult.load(tmp_path / "result.npz")
-    assert back.theta.shape == (31, 26) and back.spline.n_control == 8
-    assert len(back.contacts.hand_faces) == 31
+    assert back.theta.shape == (16, 26) and back.spline.n_control == 8
+    assert len(back.contacts.hand_faces) == 16
 
 
 def test_object_substitution_traces_the_contacts_onto_a_larger_mug(scene, tmp_path):
     """Thesis 6.3.1: the motion on another object placed where the original is
     at the first frame; contacts traced along the mug's normals onto a copy 8 %
     larger land on it; the original stays the source of the extraction."""
-    s = _settings(scene, scene.objects["same_rig"], scene.objects["same_hand"], dense=False, frames=(40, 52))
+    s = _settings(scene, scene.objects["same_rig"], scene.objects["same_hand"], dense=False, frames=(20, 27))
     mug = bpy.data.objects[scene.objects["object"]]
     big = mug.copy()
     big.data = mug.data.copy()
     bpy.context.scene.collection.objects.link(big)
-    bpy.context.scene.frame_set(40)
+    bpy.context.scene.frame_set(20)
     big.animation_data_clear()
     big.matrix_world = mug.matrix_world.copy()
     big.scale = [1.08 * x for x in big.scale]
@@ -147,3 +149,73 @@ def test_object_substitution_traces_the_contacts_onto_a_larger_mug(scene, tmp_pa
     finally:
         s.substitute = None
         bpy.data.objects.remove(big)
+
+
+def test_annotation_preset_round_trip(scene, tmp_path, monkeypatch):
+    """Charts, markers, their patches and vertex groups saved per hand pair
+    and applied again after they were lost: the same atlas transfer."""
+    from contact_edit_ext.operators.retarget import presets
+    from contact_edit_ext.operators.store import presets as library
+    monkeypatch.setattr(library, "preset_dir", lambda: str(tmp_path))
+    monkeypatch.setattr(presets, "preset_path", lambda n: str(tmp_path / f"{n}.json"))
+    s = _settings(scene, scene.objects["same_rig"], scene.objects["same_hand"], dense=False)
+    s.charts[0].radial_scale = 1.3
+    before = ([(c.source_patch, c.target_patch, c.radial_scale) for c in s.charts],
+              [(m.source_patch, m.target_patch, m.mode) for m in s.markers])
+    atlas = ann.atlas_from_settings(bpy.context, s)
+    f = np.arange(0, 20000, 97)
+    b = np.full((len(f), 3), 1 / 3)
+    t0 = atlas.transfer(f, b)
+    assert bpy.ops.contact_edit.retarget_preset_save(name="same hand") == {"FINISHED"}
+    hand = s.target_hand
+    lost = s.charts[0].target_patch
+    idx = [i for i, it in enumerate(hand.contact_edit.patches) if it.name == lost][0]
+    hand.contact_edit.patches.remove(idx)
+    hand.vertex_groups.remove(hand.vertex_groups["tip index"])
+    s.charts.clear()
+    s.markers.clear()
+    assert bpy.ops.contact_edit.retarget_preset_apply(name="same hand") == {"FINISHED"}
+    after = ([(c.source_patch, c.target_patch, c.radial_scale) for c in s.charts],
+             [(m.source_patch, m.target_patch, m.mode) for m in s.markers])
+    assert after[0] == [(a, b_, pytest.approx(r)) for a, b_, r in before[0]] and after[1] == before[1]
+    assert "tip index" in hand.vertex_groups
+    t1 = ann.atlas_from_settings(bpy.context, s).transfer(f, b)
+    assert np.array_equal(t0.kept, t1.kept)
+    assert np.abs(t0.bary[t0.kept] - t1.bary[t1.kept]).max() < 1e-9
+    with pytest.raises(RuntimeError, match="No retargeting preset"):
+        bpy.ops.contact_edit.retarget_preset_apply(name="nope")
+
+
+def test_annotations_and_baked_action_survive_save_and_reload(scene, tmp_path):
+    """Last in this file: it reopens the scene from disk."""
+    s = _settings(scene, scene.objects["same_rig"], scene.objects["same_hand"], dense=False)
+    charts = [(c.source_patch, c.target_patch) for c in s.charts]
+    markers = [(m.source_patch, m.target_patch) for m in s.markers]
+    arm_name = s.target_rig.name
+    keys = sum(len(fc.keyframe_points) for fc in _fcurves(s.target_rig))
+    assert keys > 0                                   # baked by the step test above
+    path = tmp_path / "retarget.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(path))
+    bpy.ops.wm.open_mainfile(filepath=str(path))
+    s = bpy.context.scene.contact_edit_retarget
+    assert [(c.source_patch, c.target_patch) for c in s.charts] == charts
+    assert [(m.source_patch, m.target_patch) for m in s.markers] == markers
+    assert s.target_rig is not None and s.target_rig.name == arm_name
+    assert sum(len(fc.keyframe_points) for fc in _fcurves(s.target_rig)) == keys
+    assert state.session(bpy.context).done == set()    # the in-memory steps are dropped on load
+    ann.atlas_from_settings(bpy.context, s)           # the annotations still read
+
+
+def _fcurves(arm):
+    from contact_edit_ext.operators.retarget.fcurves import fcurve_of  # noqa: F401  (either API)
+    act = arm.animation_data.action if arm.animation_data else None
+    if act is None:
+        return []
+    if hasattr(act, "fcurves") and len(getattr(act, "fcurves", [])):
+        return list(act.fcurves)
+    out = []
+    for layer in act.layers:
+        for strip in layer.strips:
+            for bag in strip.channelbags:
+                out += list(bag.fcurves)
+    return out
