@@ -102,10 +102,11 @@ def build_armature(bpy, spec, name="CE_HandRig"):
     return arm
 
 
-def build_hand(bpy, core, spec=None, name="CE_Hand"):
+def build_hand(bpy, core, spec=None, name="CE_Hand", arm_name="CE_HandRig", color=None):
+    """The rigged hand of ``spec``: (armature, skinned mesh object, its SurfaceMesh)."""
     from contact_edit_ext.operators.bridge import mesh_from_arrays
     spec = spec or HandSpec()
-    arm = build_armature(bpy, spec)
+    arm = build_armature(bpy, spec, name=arm_name)
     V, F = union_remesh(bpy, skin_parts(spec), spec.voxel_size)
     mesh = checked(core, name, V, F)
     W, names = skin_weights(mesh.V, spec)
@@ -123,7 +124,7 @@ def build_hand(bpy, core, spec=None, name="CE_Hand"):
     mod = ob.modifiers.new("Armature", "ARMATURE")
     mod.object = arm
     mod.use_vertex_groups, mod.use_deform_preserve_volume = True, False
-    me.materials.append(material(bpy, name, COLORS[name]))
+    me.materials.append(material(bpy, name, COLORS[name] if color is None else color))
     return arm, ob, mesh
 
 

@@ -22,7 +22,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from .hand import FingerSpec, HandSpec, skin_parts, skin_weights
+from .hand import FingerSpec, HandSpec
 
 DEG = np.pi / 180.0
 VARIANT_COLOR = (0.55, 0.62, 0.80)
@@ -70,26 +70,9 @@ def _link(bpy, ob, collection=None):
 def proportion_variant(bpy, spec=None, location=(0.0, 0.0, 0.0), names=("CE_VariantRig", "CE_Variant")):
     """Build the proportion variant: (armature, skinned mesh) objects."""
     from contact_edit_ext import contact_edit as core
-    from contact_edit_ext.operators.bridge import mesh_from_arrays
     from . import build
     spec = spec or variant_spec()
-    arm = build.build_armature(bpy, spec, name=names[0])
-    V, F = build.union_remesh(bpy, skin_parts(spec), spec.voxel_size)
-    mesh = build.checked(core, names[1], V, F)
-    W, bones = skin_weights(mesh.V, spec)
-    me = mesh_from_arrays(bpy, names[1], mesh.V, mesh.F)
-    ob = _link(bpy, bpy.data.objects.new(names[1], me))
-    for j, bn in enumerate(bones):
-        vg = ob.vertex_groups.new(name=bn)
-        idx = np.flatnonzero(W[:, j] > 0)
-        q = np.round(W[idx, j], 6)
-        for w in np.unique(q):
-            vg.add(idx[q == w].tolist(), float(w), "REPLACE")
-    ob.parent = arm
-    mod = ob.modifiers.new("Armature", "ARMATURE")
-    mod.object = arm
-    mod.use_vertex_groups, mod.use_deform_preserve_volume = True, False
-    me.materials.append(build.material(bpy, names[1], VARIANT_COLOR))
+    arm, ob, _ = build.build_hand(bpy, core, spec, name=names[1], arm_name=names[0], color=VARIANT_COLOR)
     arm.location = location
     bpy.context.view_layer.update()
     return arm, ob

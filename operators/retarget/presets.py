@@ -22,7 +22,7 @@ import os
 from ...contact_edit.errors import ContactEditError
 from ..bridge.surfaces import surface
 from ..store import patches as store
-from ..store.presets import preset_path
+from ..store.presets import preset_path, write
 from ..store.reading import read
 
 KIND = "contact_edit.retarget_annotations"
@@ -64,11 +64,7 @@ def save(s, name):
             "markers": [{"source_patch": m.source_patch, "target_patch": m.target_patch, "mode": m.mode,
                          "weight": m.weight} for m in s.markers],
             "chart_radius": s.chart_radius}
-    path = preset_path(name)
-    with open(path + ".tmp", "w") as f:
-        json.dump(data, f)
-    os.replace(path + ".tmp", path)
-    return path
+    return write(name, data)
 
 
 def _load(name):

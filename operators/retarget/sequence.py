@@ -16,6 +16,19 @@ from ..bridge.surfaces import surface
 GIVEN_CONTACTS = "contact_edit_contacts"      # object custom property: see given_contacts()
 
 
+def evaluated_local(obj, depsgraph, faces=False):
+    """The evaluated mesh's object-space vertices (V,3) and world matrix (4,4)
+    (and its triangles when ``faces``)."""
+    ev = obj.evaluated_get(depsgraph)
+    me = ev.to_mesh()
+    try:
+        V, F = mesh_arrays(me)
+    finally:
+        ev.to_mesh_clear()
+    M = np.array(ev.matrix_world)
+    return (V, M, F) if faces else (V, M)
+
+
 def frame_range(context, s):
     sc = context.scene
     start = sc.frame_start if s.frame_start < 0 else s.frame_start
@@ -42,15 +55,9 @@ def table_box(obj, depsgraph):
     """The table as an analytic ``problem.Box``: the object's local bounds,
     scaled, around their centre, in world space."""
     from ...solvers.retarget.problem import Box
-    ev = obj.evaluated_get(depsgraph)
-    me = ev.to_mesh()
-    try:
-        V, _ = mesh_arrays(me)
-    finally:
-        ev.to_mesh_clear()
+    V, M = evaluated_local(obj, depsgraph)
     if not len(V):
         raise ContactEditError(f"The table {obj.name} has no vertices")
-    M = np.array(ev.matrix_world)
     lo, hi = V.min(axis=0), V.max(axis=0)
     centre = M @ np.append(0.5 * (lo + hi), 1.0)
     R, S = _rigid(M)
@@ -116,16 +123,10 @@ def iter_sequence(context, source, obj, table=None, frames=None):
         for i, f in enumerate(frames):
             sc.frame_set(int(f))
             dg = context.evaluated_depsgraph_get()
-            ev = source.evaluated_get(dg)
-            me = ev.to_mesh()
-            try:
-                V, F = mesh_arrays(me)
-            finally:
-                ev.to_mesh_clear()
+            V, M, F = evaluated_local(source, dg, faces=True)
             if len(V) != rest.n_vertices or len(F) != len(Fh):
                 raise ContactEditError(f"{source.name} changes its vertex count at frame {f}: the source "
                                        "hand must keep one topology over the motion")
-            M = np.array(ev.matrix_world)
             HV.append(V @ M[:3, :3].T + M[:3, 3])
             Mo, S = _rigid(obj.evaluated_get(dg).matrix_world)
             Vo_s = Vo * S               # the object's scale folded into its local mesh (its motion is rigid)

@@ -26,15 +26,22 @@ def preset_path(name):
     return os.path.join(preset_dir(), safe + ".json")
 
 
+def write(name, data):
+    """Write ``data`` as JSON preset ``name`` (atomically); the file path."""
+    path = preset_path(name)
+    try:
+        with open(path + ".tmp", "w") as f:
+            json.dump(data, f)
+        os.replace(path + ".tmp", path)
+    except OSError as e:
+        raise ContactEditError(f"Cannot write the preset {path}: {e.strerror or e}") from None
+    return path
+
+
 def save(obj, items, name):
     """Write the items' patches as preset ``name``; returns the file path."""
-    data = {"name": name, "object": obj.name, "patches": [
-        dict(patches.read(obj, it).to_dict(), color=list(it.color)) for it in items]}
-    path = preset_path(name)
-    with open(path + ".tmp", "w") as f:
-        json.dump(data, f)
-    os.replace(path + ".tmp", path)
-    return path
+    return write(name, {"name": name, "object": obj.name, "patches": [
+        dict(patches.read(obj, it).to_dict(), color=list(it.color)) for it in items]})
 
 
 def load(name):
