@@ -59,13 +59,29 @@ for _a in range(3):
 
 
 @dataclass(frozen=True)
-class Dof:
-    """One degree of freedom: ``kind`` 'rot' or 'loc' of ``bone`` about/along
-    bone-local ``axis`` (0, 1, 2 = X, Y, Z)."""
+class Coupled:
+    """A pose channel driven by a DOF (a coupled joint: URDF mimic, MuJoCo
+    joint equality, a fitted closed-loop joint): channel ``kind`` ('rot' /
+    'loc') ``axis`` of ``bone`` = sum polycoef[i] theta^i, theta the
+    driving DOF's value (radians / scene units, as the channel)."""
     bone: int
     kind: str
     axis: int
     name: str
+    polycoef: tuple
+
+
+@dataclass(frozen=True)
+class Dof:
+    """One degree of freedom: ``kind`` 'rot' or 'loc' of ``bone`` about/along
+    bone-local ``axis`` (0, 1, 2 = X, Y, Z); ``drives``: the
+    :class:`Coupled` channels that follow it (the rig's FK and Jacobians
+    include them by the chain rule)."""
+    bone: int
+    kind: str
+    axis: int
+    name: str
+    drives: tuple = ()
 
 
 @dataclass
@@ -146,15 +162,25 @@ class Rig(SkinnedRig):
             p = self.parent[b]
             if p >= 0:
                 desc[p] |= desc[b]
-        self.moves = np.array([desc[d.bone] for d in self.dofs], bool).T if self.dofs else np.zeros((B, 0), bool)
         self.D = len(self.dofs)
-        self._C = self.moves.astype(float)
+        # channels: the D DOFs, then the coupled channels they drive
+        self.driven = [c for d in self.dofs for c in d.drives]
+        self._driver = np.array([k for k, d in enumerate(self.dofs) for _ in d.drives], np.int64)
+        self._poly = [np.asarray(c.polycoef, float) for c in self.driven]
+        self._dpoly = [np.polynomial.polynomial.polyder(c) if len(c) > 1 else np.zeros(1) for c in self._poly]
+        chan = self.dofs + self.driven
+        Ca = np.array([desc[d.bone] for d in chan], bool).T if chan else np.zeros((B, 0), bool)
+        self.moves = Ca[:, :self.D].copy()
+        for c, k in enumerate(self._driver):
+            self.moves[:, k] |= Ca[:, self.D + c]
+        self._C = Ca.astype(float)
         self._order_idx = [[AXES.index(c) for c in o] for o in self.order]
         self._dof_of = {}
-        for k, d in enumerate(self.dofs):
+        for k, d in enumerate(chan):
             self._dof_of.setdefault(d.bone, []).append(k)
+        self._chan = chan
         self._E = np.array([_GEN_LOC[d.axis] if d.kind == "loc" else _GEN_ROT[d.axis]
-                            for d in self.dofs]).reshape(-1, 4, 4)
+                            for d in chan]).reshape(-1, 4, 4)
 
     def _check_dofs(self):
         """DOFs refer to existing bones and axes; bounds per DOF with lower <=
@@ -170,6 +196,19 @@ class Rig(SkinnedRig):
                         ("rest_theta", self.rest_theta)):
             if a.shape != (D,):
                 raise ContactEditError(f"The rig's {name} need one value per DOF ({D}), got {a.size}")
+        seen = {(d.bone, d.kind, d.axis) for d in self.dofs}
+        for d in self.dofs:
+            for c in d.drives:
+                if not isinstance(c, Coupled) or c.kind not in ("rot", "loc") or c.axis not in (0, 1, 2) \
+                        or not 0 <= c.bone < B:
+                    raise ContactEditError(f"DOF {d.name!r} drives {c!r}: a Coupled channel of an existing "
+                                           "bone, kind 'rot' or 'loc', axis 0..2 is needed")
+                if (c.bone, c.kind, c.axis) in seen:
+                    raise ContactEditError(f"Channel {c.name!r} is driven twice (or is also a DOF): a coupled "
+                                           "joint follows exactly one driver")
+                if not c.polycoef or not np.isfinite(np.asarray(c.polycoef, float)).all():
+                    raise ContactEditError(f"Coupled channel {c.name!r} needs finite polynomial coefficients")
+                seen.add((c.bone, c.kind, c.axis))
         bad = np.flatnonzero(np.isnan(self.lower) | np.isnan(self.upper) | (self.lower > self.upper))
         if len(bad):
             k = int(bad[0])
@@ -179,14 +218,34 @@ class Rig(SkinnedRig):
         if not np.isfinite(self.rest_theta).all():
             raise ContactEditError("The rig's rest_theta contains NaN or infinite values")
 
+    # ------------------------------------------------------------ coupled channels
+    def channels(self, theta):
+        """(loc, rot, scale) pose channels (B, 3) for theta, the coupled
+        channels at their drivers' polynomials."""
+        loc, rot, scale = super().channels(theta)
+        for c, k, coef in zip(self.driven, self._driver, self._poly):
+            (loc if c.kind == "loc" else rot)[c.bone, c.axis] = np.polynomial.polynomial.polyval(theta[k], coef)
+        return loc, rot, scale
+
+    def chain(self, theta):
+        """(D + C, D) matrix T: d channel / d theta (identity on the DOFs,
+        the polynomials' derivatives on the C coupled channels), so a
+        gradient over the channels g_c gives T^T g_c over the DOFs."""
+        T = np.zeros((self.D + len(self.driven), self.D))
+        T[np.arange(self.D), np.arange(self.D)] = 1.0
+        for c, (k, dp) in enumerate(zip(self._driver, self._dpoly)):
+            T[self.D + c, k] = np.polynomial.polynomial.polyval(theta[k], dp)
+        return T
+
     # ------------------------------------------------------------ FK
     def _fk(self, theta, with_generators=False):
         """Pose matrices (B, 4, 4) and, optionally, the world-space generator
-        G_k (D, 4, 4) of every DOF: d(world point)/d theta_k = G_k @ point."""
+        G_k (D + C, 4, 4) of every channel (the DOFs, then the coupled
+        channels): d(world point)/d channel_k = G_k @ point."""
         loc, rot, scale = self.channels(theta)
         B = len(self.names)
         pose = np.empty((B, 4, 4))
-        frames = np.empty((self.D, 4, 4)) if with_generators else None
+        frames = np.empty((len(self._chan), 4, 4)) if with_generators else None
         dof_of = self._dof_of
         scale_h = np.ones((B, 4))
         scale_h[:, :3] = scale
@@ -206,7 +265,7 @@ class Rig(SkinnedRig):
             pose[b] = Rm * scale_h[b]
             if with_generators:
                 for k in dof_of.get(b, ()):
-                    d = self.dofs[k]
+                    d = self._chan[k]
                     frames[k] = M if d.kind == "loc" else partial[d.axis]
         if not with_generators:
             return pose, None
@@ -215,7 +274,8 @@ class Rig(SkinnedRig):
         return pose, gens
 
     def skin_matrices(self, theta, with_generators=False):
-        """World-space skinning matrices K (B, 4, 4) (+ generators)."""
+        """World-space skinning matrices K (B, 4, 4) (+ the generators of
+        the D DOFs and then of the coupled channels ``driven``)."""
         pose, gens = self._fk(self.check_theta(theta), with_generators)
         K = self.arm_world @ pose @ self.rest_inv @ self.arm_world_inv
         return K, gens
@@ -260,6 +320,8 @@ class Rig(SkinnedRig):
         Z = (C.T @ Q).reshape(-1, 3, 3)
         z = C.T @ q
         g = (G[:, :3, :3] * Z).sum(axis=(1, 2)) + (G[:, :3, 3] * z).sum(axis=1)
+        if self.driven:
+            g = self.chain(self.check_theta(theta)).T @ g
         return value, g
 
     def jacobians(self, theta, bnd):
@@ -281,9 +343,57 @@ class Rig(SkinnedRig):
         LT = L.transpose(0, 2, 1)
         JP = (Yk @ LT + Sk.T[:, :, None] * t[:, None, :]).transpose(1, 0, 2)    # (n,D,3)
         JM = (Rk @ LT).transpose(1, 0, 2)
+        if self.driven:
+            T = self.chain(self.check_theta(theta))
+            JP = np.einsum("nce,cd->nde", JP, T)
+            JM = np.einsum("nce,cd->nde", JM, T)
         U, JU = unit_normal_jacobian(M, JM)
         return P, U, JP, JU
 
     def dominant_bone(self):
         """Index of the bone with the largest weight, per skin vertex."""
         return np.argmax(self.W, axis=1)
+
+
+@dataclass(frozen=True)
+class ChannelCoupling:
+    """A coupled pose channel by bone name: ``driven`` and ``driver`` are
+    (bone name, kind 'rot'/'loc', axis 0..2); driven = sum polycoef[i]
+    driver^i (radians / scene units)."""
+    driven: tuple
+    driver: tuple
+    polycoef: tuple
+
+
+def with_couplings(dofs, names, couplings):
+    """(dofs', skipped): ``dofs`` with each :class:`ChannelCoupling` attached
+    to its driver DOF as a :class:`Coupled` channel.  A coupling whose
+    driver is itself driven is composed down to the free DOF (polynomial
+    composition); one whose driver is no DOF (locked) or whose driven
+    channel is a DOF is skipped (returned, the channel then stays where it
+    is)."""
+    from numpy.polynomial import Polynomial
+    key = {(d.bone, d.kind, d.axis): k for k, d in enumerate(dofs)}
+    index = {n: i for i, n in enumerate(names)}
+    rel = {}
+    for c in couplings:
+        if c.driven[0] not in index or c.driver[0] not in index:
+            raise ContactEditError(f"A coupling names bone {c.driven[0]!r} or {c.driver[0]!r}, "
+                                   "which the rig does not have")
+        rel[(index[c.driven[0]],) + tuple(c.driven[1:])] = ((index[c.driver[0]],) + tuple(c.driver[1:]),
+                                                            Polynomial(np.asarray(c.polycoef, float)), c)
+    drives, skipped = {}, []
+    for ch, (src, p, c) in rel.items():
+        seen = {ch}
+        while src in rel and src not in key and src not in seen:       # a driven driver: compose
+            seen.add(src)
+            src, q, _ = rel[src]
+            p = p(q)
+        if ch in key or src not in key:
+            skipped.append(c)
+            continue
+        drives.setdefault(key[src], []).append(
+            Coupled(ch[0], ch[1], ch[2], f"{names[ch[0]]}.{ch[1]}.{AXES[ch[2]]}", tuple(map(float, p.coef))))
+    out = [Dof(d.bone, d.kind, d.axis, d.name, tuple(d.drives) + tuple(drives.get(k, ())))
+           for k, d in enumerate(dofs)]
+    return out, skipped

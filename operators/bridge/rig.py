@@ -5,7 +5,7 @@ work in world space, scene units."""
 import numpy as np
 
 from ...contact_edit.errors import ContactEditError
-from ...solvers.rig import AXES, Dof, Skeleton
+from ...solvers.rig import AXES, Dof, Skeleton, with_couplings
 from .mesh import mesh_arrays, transform
 
 EULER = {"XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX"}
@@ -195,6 +195,14 @@ def _kinematics(arm_obj, root, root_location, size):
                     lo.append(min(loc0[-1][a], 0.0) - 2.0 * size)
                     hi.append(max(loc0[-1][a], 0.0) + 2.0 * size)
                     th.append(0.0)
+        elif b != root_i:
+            for a, (l, h) in _slide_limits(pb).items():          # prismatic joints: location DOFs
+                if pb.lock_location[a]:
+                    continue
+                dofs.append(Dof(b, "loc", a, f"{names[b]}.loc.{AXES[a]}"))
+                lo.append(min(l, loc0[-1][a]))
+                hi.append(max(h, loc0[-1][a]))
+                th.append(float(np.clip(0.0, lo[-1], hi[-1])))
         lim = _limits(pb) if b or root != "object" else {}
         four = pb.rotation_mode in {"QUATERNION", "AXIS_ANGLE"}
         for a in range(3):
@@ -207,8 +215,53 @@ def _kinematics(arm_obj, root, root_location, size):
             lo.append(min(l, rv[a]))
             hi.append(max(h, rv[a]))
             th.append(float(np.clip(0.0, lo[-1], hi[-1])))
+    dofs, _ = with_couplings(dofs, names, _robot_couplings(arm_obj))
     skel = Skeleton(names, parent, np.array(rest), eul_order, loc0, rot0, scale0, dofs, lo, hi, th)
     return skel, arm_world, to_rest
+
+
+def _slide_limits(pb):
+    """{axis: (lo, hi)} of the add-on's stored location bounds of a non-root
+    bone (``pb['contact_edit_slide_limits']``: (lo, hi) for X, a robot's
+    prismatic joint, or 6 numbers for X, Y, Z; scene units): the unlocked
+    ones become location DOFs.  None stored: no location DOFs."""
+    stored = pb.get("contact_edit_slide_limits")
+    if stored is None:
+        return {}
+    try:
+        vals = [float(v) for v in stored]
+    except (TypeError, ValueError):
+        vals = []
+    if len(vals) not in (2, 6):
+        raise ContactEditError(f"Bone {pb.name}: contact_edit_slide_limits must be 2 numbers (min X, max X) "
+                               "or 6 (min X, max X, min Y, max Y, min Z, max Z)")
+    out = {}
+    for a in range(len(vals) // 2):
+        lo, hi = vals[2 * a], vals[2 * a + 1]
+        if not (np.isfinite(lo) and np.isfinite(hi)) or lo > hi:
+            raise ContactEditError(f"Bone {pb.name}, {AXES[a]} axis: the slide limits ({lo:g}, {hi:g}) must be "
+                                   "finite with min <= max")
+        out[a] = (lo, hi)
+    return out
+
+
+def _robot_couplings(arm_obj):
+    """The coupled joints of an imported robot hand (``contact_edit_robot``:
+    URDF mimic / joint equalities exactly, closed loops by their fits) as
+    bone-channel couplings, so the rig moves a driven bone with its driver
+    as the armature's drivers do; [] for other armatures."""
+    import json
+
+    from ...solvers.robot import channel_couplings
+    raw = arm_obj.get("contact_edit_robot") if arm_obj is not None else None
+    if not raw:
+        return []
+    try:
+        info = json.loads(raw)
+        return channel_couplings(info.get("joints", {}), info.get("couplings", []))
+    except (ValueError, TypeError, KeyError, AttributeError):
+        raise ContactEditError(f"{arm_obj.name}: the stored robot record (contact_edit_robot) is damaged; "
+                               "import the hand again") from None
 
 
 def _depth(bone):

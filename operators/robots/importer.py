@@ -200,6 +200,10 @@ def _drivers(arm, jmap, drivers):
         drv.expression = _poly(bd.polycoef, "q")
         for mod in list(fc.modifiers):
             fc.modifiers.remove(mod)
+        # Blender 5 gives a driver F-curve without modifiers the keys (0, 0), (1, 1): a Bezier
+        # mapping that bends the driver's value (a 1e-4 rad coupler read 0); no keys = the value itself
+        while len(fc.keyframe_points):
+            fc.keyframe_points.remove(fc.keyframe_points[0], fast=True)
 
 
 def _part_objects(context, arm, bones, parts, max_faces, decimated):

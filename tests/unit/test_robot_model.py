@@ -149,6 +149,24 @@ def _write(spec, tmp_path, name="hand.xml"):
 def test_slide_and_multi_joint_bodies_fk(tmp_path):
     """A gripper built with MjSpec: a slide (prismatic) finger, a two-hinge
     body, an off-centre anchor, qpos0 != 0 (ref), and a joint coupling."""
+    model = rb.load_robot(_write(_toy_spec(), tmp_path))
+    assert [(j.name, j.kind) for j in model.joints] == [("s", "slide"), ("a", "hinge"), ("b", "hinge"),
+                                                       ("c", "hinge")]
+    assert model.joints[0].qpos0 == pytest.approx(0.005) and model.joints[1].range is None
+    bones, body_bone = rb.robot_bones(model)
+    assert [b.name for b in bones] == ["base", "slider", "wrist.a", "wrist", "tip"]
+    assert [b.parent for b in bones] == [-1, 0, 0, 2, 3]
+    skel = rb.robot_skeleton(model, bones)
+    assert [d.kind for d in skel.dofs[6:]] == ["loc", "rot", "rot", "rot"]
+    assert skel.lower[6:8] == pytest.approx([-0.015, -np.pi]) and skel.upper[8] == pytest.approx(0.8)
+    assert fk_error(model) < 1e-6
+    (c,) = model.couplings
+    assert (c.kind, c.driven, c.driver) == ("joint", "c", "a") and c.polycoef[:3] == pytest.approx((0.1, 0.5, 0.2))
+    # a coupled joint can be left out of the DOFs
+    assert len(rb.robot_skeleton(model, bones, locked={"c"}).dofs) == 6 + 3
+
+
+def _toy_spec():
     spec = mujoco.MjSpec()
     spec.modelname = "toy"
     base = spec.worldbody.add_body(name="base", pos=[0.1, 0.0, 0.2], quat=[0.9, 0.1, 0.3, 0.2])
@@ -167,21 +185,7 @@ def test_slide_and_multi_joint_bodies_fk(tmp_path):
     spec.add_equality(type=mujoco.mjtEq.mjEQ_JOINT, name1="c", name2="a", data=[0.1, 0.5, 0.2] + [0.0] * 9)
     spec.compiler.autolimits = True
     spec.compiler.degree = False
-    model = rb.load_robot(_write(spec, tmp_path))
-    assert [(j.name, j.kind) for j in model.joints] == [("s", "slide"), ("a", "hinge"), ("b", "hinge"),
-                                                       ("c", "hinge")]
-    assert model.joints[0].qpos0 == pytest.approx(0.005) and model.joints[1].range is None
-    bones, body_bone = rb.robot_bones(model)
-    assert [b.name for b in bones] == ["base", "slider", "wrist.a", "wrist", "tip"]
-    assert [b.parent for b in bones] == [-1, 0, 0, 2, 3]
-    skel = rb.robot_skeleton(model, bones)
-    assert [d.kind for d in skel.dofs[6:]] == ["loc", "rot", "rot", "rot"]
-    assert skel.lower[6:8] == pytest.approx([-0.015, -np.pi]) and skel.upper[8] == pytest.approx(0.8)
-    assert fk_error(model) < 1e-6
-    (c,) = model.couplings
-    assert (c.kind, c.driven, c.driver) == ("joint", "c", "a") and c.polycoef[:3] == pytest.approx((0.1, 0.5, 0.2))
-    # a coupled joint can be left out of the DOFs
-    assert len(rb.robot_skeleton(model, bones, locked={"c"}).dofs) == 6 + 3
+    return spec
 
 
 def test_bad_files_are_clear_errors(tmp_path):
@@ -284,3 +288,175 @@ def test_robotiq_loop_fits_keep_the_four_bars_closed():
     gap = np.linalg.norm(d.xpos[b1] + d.xmat[b1].reshape(3, 3) @ m.eq_data[0, 0:3]
                          - d.xpos[b2] - d.xmat[b2].reshape(3, 3) @ m.eq_data[0, 3:6])
     assert gap > 0.005
+
+
+def _coupled_rig(model, n_points=40, seed=0):
+    """The numpy rig of the imported armature with its joint couplings as
+    coupled channels (as the Blender bridge reads them), and a skin of
+    random points one-hot bound to random bones."""
+    bones, _ = rb.robot_bones(model)
+    jmap = rb.joint_map(model, bones)
+    entries = [{"kind": c.kind, "driven": c.driven, "driver": c.driver, "polycoef": list(c.polycoef),
+                "in_blender": "driver"} for c in model.couplings if c.kind == "joint"]
+    skel = rb.robot_skeleton(model, bones, locked={e["driven"] for e in entries},
+                             couplings=rb.channel_couplings(jmap, entries))
+    rng = np.random.default_rng(seed)
+    X = rng.normal(0.0, 0.03, (n_points, 3))
+    N = rng.normal(size=(n_points, 3))
+    W = np.eye(len(bones))[rng.integers(0, len(bones), n_points)]
+    return bones, jmap, skel.rig(np.eye(4), X, N / np.linalg.norm(N, axis=1, keepdims=True), W)
+
+
+def test_a_coupled_joint_follows_its_driver_as_mujoco_couples_it(tmp_path):
+    """c = 0.1 + 0.5 a + 0.2 a^2 (a joint equality): the numpy rig moves c
+    with a (not held fixed); its pose satisfies MuJoCo's equality exactly
+    and its bodies match mj_kinematics."""
+    model = rb.load_robot(_write(_toy_spec(), tmp_path))
+    bones, jmap, rig = _coupled_rig(model)
+    assert rig.dof_names()[6:] == ["slider.loc.X", "wrist.a.rot.X", "wrist.rot.X"]
+    assert [c.name for c in rig.driven] == ["tip.rot.X"] and rig.moves[rig.names.index("tip"), 7]
+    _, body_bone = rb.robot_bones(model)
+    m, d = model.mjmodel, mujoco.MjData(model.mjmodel)
+    rng = np.random.default_rng(4)
+    err, resid, moved = 0.0, 0.0, []
+    for _ in range(4):
+        th = rng.uniform(np.maximum(rig.lower, -1.0), np.minimum(rig.upper, 1.0))
+        th[:6] = 0.0
+        loc, rot, _ = rig.channels(th)
+        ch = {b.name: (loc if model.joints[b.joint].kind == "slide" else rot)[i, 0]
+              for i, b in enumerate(bones) if b.joint >= 0}
+        moved.append(ch["tip"])
+        d.qpos[:] = rb.qpos_of(model, jmap, ch)
+        mujoco.mj_forward(m, d)
+        resid = max(resid, float(np.abs(d.efc_pos[d.efc_type == mujoco.mjtConstraint.mjCNSTR_EQUALITY]).max()))
+        K, _ = rig.skin_matrices(th)
+        for i, body in enumerate(model.bodies):
+            err = max(err, float(np.abs(K[body_bone[i]] @ body.frame
+                                        - rb._frame(d.xpos[i + 1], d.xmat[i + 1])).max()))
+    assert resid < 1e-12 and err < 1e-6, (resid, err)
+    assert np.ptp(moved) > 0.1                                  # the driven joint moved with its driver
+
+
+def test_coupled_and_slide_channels_gradients_match_central_differences(tmp_path):
+    """Jacobians and the VJP gradient of a rig with a nonlinear coupled
+    channel and a slide DOF on a non-root bone = central differences."""
+    model = rb.load_robot(_write(_toy_spec(), tmp_path))
+    _, _, rig = _coupled_rig(model)
+    th = np.array([0.01, -0.02, 0.03, 0.2, -0.1, 0.3, 0.01, 0.7, -0.4])
+    bnd = rig.vertex_binding()
+    P, U, JP, JU = rig.jacobians(th, bnd)
+    h = 1e-6
+    num_P, num_U = np.empty_like(JP), np.empty_like(JU)
+    for k in range(rig.n_dofs):
+        e = np.zeros(rig.n_dofs)
+        e[k] = h
+        (Pp, Up), (Pm, Um) = rig.skin(th + e, bnd), rig.skin(th - e, bnd)
+        num_P[:, k], num_U[:, k] = (Pp - Pm) / (2 * h), (Up - Um) / (2 * h)
+    assert np.abs(JP - num_P).max() < 1e-7 and np.abs(JU - num_U).max() < 1e-6
+    assert np.abs(JP[:, 7]).max() > 0.01                        # the driver moves the tip points too
+    a, b = np.random.default_rng(2).normal(size=(2,) + P.shape)
+    _, g = rig.skin_vjp(th, bnd, lambda P_, U_: (float((P_ * a).sum() + (U_ * b).sum()), a, b))
+    assert np.abs(g - (np.einsum("nde,ne->d", JP, a) + np.einsum("nde,ne->d", JU, b))).max() < 1e-9
+
+
+def test_couplings_compose_and_bad_couplings_are_refused():
+    from contact_edit_ext.solvers.rig import ChannelCoupling, Coupled, Dof, Rig, with_couplings
+    dofs = [Dof(0, "rot", 0, "a.rot.X"), Dof(1, "loc", 0, "b.loc.X")]
+    names = ["a", "b", "c", "d"]
+    chain = [ChannelCoupling(("c", "rot", 0), ("a", "rot", 0), (0.0, 2.0)),
+             ChannelCoupling(("d", "rot", 0), ("c", "rot", 0), (1.0, 0.0, 1.0)),     # d = 1 + c^2
+             ChannelCoupling(("b", "loc", 0), ("a", "rot", 0), (0.0, 1.0))]          # b is a DOF: skipped
+    out, skipped = with_couplings(dofs, names, chain)
+    assert skipped == [chain[2]] and [c.name for c in out[0].drives] == ["c.rot.X", "d.rot.X"]
+    assert out[0].drives[1].polycoef == pytest.approx((1.0, 0.0, 4.0))              # 1 + (2a)^2
+    with pytest.raises(ContactEditError, match="does not have"):
+        with_couplings(dofs, names, [ChannelCoupling(("e", "rot", 0), ("a", "rot", 0), (0.0,))])
+    twice = [Dof(0, "rot", 0, "a", (Coupled(1, "rot", 0, "b", (0.0, 1.0)),)),
+             Dof(2, "rot", 0, "c", (Coupled(1, "rot", 0, "b", (0.0, 1.0)),))]
+    args = (names, [-1, 0, 1, 2], np.tile(np.eye(4), (4, 1, 1)), ["XYZ"] * 4, np.zeros((4, 3)), np.zeros((4, 3)),
+            np.ones((4, 3)))
+    with pytest.raises(ContactEditError, match="driven twice"):
+        Rig(*args, twice, [-1, -1], [1, 1], [0, 0], np.eye(4), np.zeros((1, 3)), [[0, 0, 1.0]], [[1, 0, 0, 0]])
+
+
+def test_robot_scene_from_the_file_keeps_the_couplings(tmp_path):
+    """``solvers.robot.sim.robot_scene``: the toy's own joints, equality and
+    geoms under the floating base; qpos(theta) poses the coupled joint by
+    the rig (MuJoCo's equality satisfied), the bodies follow the rig's FK,
+    and dof_jacobian (chain rule through the coupling) = finite differences."""
+    from contact_edit_ext.solvers.robot.sim import PREFIX, robot_scene
+    from contact_edit_ext.solvers.sim import SimObject
+    path = _write(_toy_spec(), tmp_path)
+    model = rb.load_robot(path)
+    bones, jmap, rig = _coupled_rig(model)
+    _, body_bone = rb.robot_bones(model)
+    th = np.array([0.01, -0.02, 0.03, 0.2, -0.1, 0.3, 0.01, 0.7, -0.4])
+    box = SimObject("box", np.array([[x, y, z] for x in (0.3, 0.34) for y in (0, 0.04) for z in (0, 0.04)]))
+    scene = robot_scene(path, rig, th, jmap, objects=[box])
+    m = scene.model
+    assert m.neq == 1 and m.nu == rig.n_dofs + 6 and "box" in scene.object_qpos
+    assert m.jnt_type[scene.dof_joint[6]] == mujoco.mjtJoint.mjJNT_SLIDE
+    assert scene.dof_offset[6] == pytest.approx(0.005)                      # the slide's qpos0 (ref)
+    d = mujoco.MjData(m)
+    d.qpos[:] = scene.qpos(th)
+    mujoco.mj_forward(m, d)
+    assert np.abs(d.efc_pos[d.efc_type == mujoco.mjtConstraint.mjCNSTR_EQUALITY]).max() < 1e-12
+    assert np.abs(scene.theta_of(d) - th).max() < 1e-12
+    K, _ = rig.skin_matrices(th)
+    err = 0.0
+    for i, body in enumerate(model.bodies):
+        b = m.body(PREFIX + body.name).id
+        got = rb._frame(d.xpos[b], d.xmat[b])
+        err = max(err, float(np.abs(got - K[body_bone[i]] @ body.frame).max()))
+    assert err < 1e-9, err
+    tip = m.body(PREFIX + "tip").id
+    p_local = np.array([0.0, 0.01, 0.005])
+    point = d.xpos[tip] + d.xmat[tip].reshape(3, 3) @ p_local
+    Jd = scene.dof_jacobian(d, point, tip)
+    h, num = 1e-6, np.empty((3, rig.n_dofs))
+    for k in range(rig.n_dofs):
+        e = np.zeros(rig.n_dofs)
+        e[k] = h
+        ps = []
+        for sgn in (1, -1):
+            d.qpos[:] = scene.qpos(th + sgn * e)
+            mujoco.mj_kinematics(m, d)
+            ps.append(d.xpos[tip] + d.xmat[tip].reshape(3, 3) @ p_local)
+        num[:, k] = (ps[0] - ps[1]) / (2 * h)
+    assert np.abs(Jd - num).max() < 1e-7 and np.abs(Jd[:, 7]).max() > 0.01
+    from contact_edit_ext.solvers.sim import export_mjcf
+    m2 = mujoco.MjModel.from_xml_path(str(export_mjcf(scene, tmp_path / "out" / "scene.xml")))
+    assert (m2.nq, m2.neq, m2.nu) == (m.nq, m.neq, m.nu)
+    assert np.abs(m2.key_qpos[0] - scene.qpos(th)).max() < 1e-5          # the keyframe: the grasp pose
+
+
+def test_one_tree_over_all_parts_binds_as_the_nearest_part():
+    """bind_to_parts (one AABB over every part) = the nearest part found
+    part by part: same bone, point, normal and distance."""
+    import trimesh
+
+    from contact_edit_ext.solvers.wrapper import Part, PartsTree, bind_to_parts
+    rng = np.random.default_rng(5)
+    parts = []
+    for b in range(6):
+        s = trimesh.creation.icosphere(subdivisions=2, radius=0.01 + 0.005 * b)
+        parts.append(Part(s.vertices + rng.uniform(-0.05, 0.05, 3), s.faces, b))
+    P = rng.uniform(-0.07, 0.07, (300, 3))
+    bone, X, N, dist = bind_to_parts(P, parts)
+    per = [p.closest(P) for p in parts]
+    d2 = np.array([d for d, _, _ in per])
+    best = np.argmin(d2, axis=0)
+    assert np.array_equal(bone, best) and np.allclose(dist, np.sqrt(d2.min(axis=0)), atol=1e-12)
+    C = np.array([per[b][2][i] for i, b in enumerate(best)])
+    Nn = np.array([parts[b].face_normals[per[b][1][i]] for i, b in enumerate(best)])
+    assert np.abs(X - C).max() < 1e-12
+    tree = PartsTree(parts)
+    assert np.array_equal(bind_to_parts(P, tree)[0], bone)
+    # the normal is that of a face holding the closest point (at an edge / vertex either face is right)
+    _, f, _ = tree.tree.squared_distance(tree.V, tree.F, P)
+    f = f.astype(np.int64)
+    assert np.abs(N - tree.face_normals[f]).max() < 1e-12
+    assert np.abs(((X - tree.V[tree.F[f, 0]]) * N).sum(axis=1)).max() < 1e-12
+    assert (np.abs(N - Nn).max(axis=1) < 1e-12).mean() > 0.5
+    with pytest.raises(ContactEditError, match="at least one part"):
+        PartsTree([])
