@@ -85,17 +85,37 @@ def _clip_theta(scene, theta):
     return np.clip(theta, lo, hi)
 
 
+def _dof_jacobian(scene, data, point, body):
+    """(3, D) d point / d theta over the rig DOFs: the scene's own
+    ``dof_jacobian`` when it has one (a robot built from its file), else the
+    DOF joints' columns plus, for coupled joints (mimic, four-bar loops),
+    their columns times d q_coupled / d q_driver on the driver's column."""
+    fn = getattr(scene, "dof_jacobian", None)
+    if fn is not None:
+        return fn(data, point, body)
+    m = scene.model
+    jacp = np.zeros((3, m.nv))
+    mujoco.mj_jac(m, data, jacp, None, point, int(body))
+    J = jacp[:, m.jnt_dofadr[scene.dof_joint]] * scene.dof_scale      # qpos = theta * dof_scale
+    cj = np.asarray(getattr(scene, "coupled_joint", ()), np.int64)
+    if len(cj):
+        k = np.asarray(scene.coupled_dof, np.int64)
+        x = data.qpos[scene.dof_qpos[k]]
+        c = np.asarray(scene.coupled_poly, float)
+        i = np.arange(1, c.shape[1])
+        dq = (c[:, 1:] * i * x[:, None] ** (i - 1)).sum(axis=1)
+        np.add.at(J.T, k, (jacp[:, m.jnt_dofadr[cj]] * dq).T * scene.dof_scale[k, None])
+    return J
+
+
 def _normal_rows(scene, data, n, pos, geom, dofs):
     """(k, len(dofs)) rows n_i . dp_i/dtheta over the rig DOFs ``dofs``: how
     fast each contact point moves along its normal per unit theta."""
     m = scene.model
-    cols = m.jnt_dofadr[scene.dof_joint[dofs]]
-    jacp = np.zeros((3, m.nv))
     rows = np.empty((len(n), len(dofs)))
     for i in range(len(n)):                                   # one row per contact (tens)
-        mujoco.mj_jac(m, data, jacp, None, pos[i], int(m.geom_bodyid[geom[i]]))
-        rows[i] = n[i] @ jacp[:, cols]
-    return rows / scene.dof_scale[dofs]
+        rows[i] = n[i] @ _dof_jacobian(scene, data, pos[i], m.geom_bodyid[geom[i]])[:, dofs]
+    return rows
 
 
 def open_pose(scene, data, theta, body, settings):
@@ -123,6 +143,8 @@ def open_pose(scene, data, theta, body, settings):
         palm = m.geom_bodyid[geom] == root_body
         stuck = (not palm.any()) and dist.min() > last - 0.1 * s.open_step_m    # fingers at their bounds
         last = dist.min()
+        if stuck and len(fingers) and np.linalg.norm(n.sum(axis=0)) < 0.5 * len(n):
+            stuck = False           # a pinch: opposed normals give the wrist no way out, open the fingers
         if palm.any() or stuck or len(fingers) == 0:
             w = n[palm] if palm.any() else n
             normal = w.sum(axis=0) / max(np.linalg.norm(w.sum(axis=0)), 1e-12)
