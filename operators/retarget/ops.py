@@ -86,7 +86,7 @@ class _Step(JobOperator):
         return s
 
     def start_report(self, context):
-        self.rep = {"operator": self.bl_idname, "timings": {}}
+        self.rep = {"operator": type(self).bl_idname, "timings": {}}
         self._t0 = time.perf_counter()
 
     def end_report(self, context, summary):

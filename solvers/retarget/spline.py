@@ -266,12 +266,33 @@ def _second_differences(n):
     return D
 
 
-def _bounded_lsq(A, b, lo, hi, info, d):
+MAX_AMPLIFICATION = 1000.0   # noise amplification of a control point (vs all samples) above which it is bridged
+
+
+def _gap(B, rows):
+    """True when the used samples leave some control point nearly
+    undetermined (a masked run of frames): its least-squares variance
+    grows more than MAX_AMPLIFICATION times over the fit to every frame
+    (a 6-frame gap at 2 frames per control point: ~8000; 30 % of the frames
+    masked at random: < 100)."""
+    A = B[rows]
+    if len(A) < B.shape[1]:
+        return True
+    try:
+        vm = np.diag(np.linalg.inv(A.T @ A))
+    except np.linalg.LinAlgError:
+        return True
+    return bool((vm > MAX_AMPLIFICATION * np.diag(np.linalg.inv(B.T @ B))).any())
+
+
+def _bounded_lsq(A, b, lo, hi, info, d, gap=False):
     """argmin |A x - b| with lo <= x <= hi (one DOF); a second-difference
     term where the samples leave a control point undetermined."""
     from scipy.optimize import lsq_linear
     n = A.shape[1]
-    if len(A) < n or np.linalg.matrix_rank(A) < n:
+    # a control point whose used samples carry little of its basis weight (a masked gap: refinement left
+    # those frames out) is as good as undetermined: the curve would swing freely there
+    if gap or len(A) < n or np.linalg.matrix_rank(A) < n:
         A = np.vstack([A, _second_differences(n) * REGULARIZATION])
         b = np.concatenate([b, np.zeros(n - 2)])
         info["regularized"].append(d)
@@ -328,8 +349,9 @@ def fit(thetas, n_control=DEFAULT_CONTROL, lower=None, upper=None, mask=None, qu
         x = unbounded.get(d)
         if hi[d] - lo[d] <= 0:
             x = np.full(n_control, lo[d])
-        elif x is None or (x < lo[d]).any() or (x > hi[d]).any():
-            x = _bounded_lsq(B[rows], thetas[rows, d], lo[d], hi[d], info, d)
+        elif x is None or (x < lo[d]).any() or (x > hi[d]).any() or not rows.all():
+            gap = not rows.all() and _gap(B, rows)
+            x = _bounded_lsq(B[rows], thetas[rows, d], lo[d], hi[d], info, d, gap=gap)
         control[:, d] = x
         r = B[rows] @ x - thetas[rows, d]
         info["rms"][d] = np.sqrt(np.mean(r * r))

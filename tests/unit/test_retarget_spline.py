@@ -283,3 +283,21 @@ def test_refine_valid_mask_threshold_and_no_rounds():
         refine.refine(th, FPS, kinds, resolve, threshold=-1)
     with pytest.raises(ContactEditError, match="resolve returned"):
         refine.refine(th, FPS, kinds, lambda f, s: s[:1])
+
+
+def test_a_masked_gap_is_bridged_not_swung_through():
+    """Refinement leaves a run of frames out: with as many control points as
+    a third of the frames, the fit must bridge the gap smoothly instead of
+    letting the control points there swing (they are barely determined)."""
+    import numpy as np
+    from contact_edit_ext.solvers.retarget import spline
+    F = 36
+    t = np.arange(F, dtype=float)
+    truth = 0.5 * np.sin(t / 6.0)[:, None]
+    mask = np.ones((F, 1), bool)
+    mask[14:20] = False
+    noisy = truth.copy()
+    noisy[14:20] = 5.0                               # garbage where the mask says "left out"
+    fit = spline.fit(noisy, 18, mask=mask)
+    assert 0 in fit.info["regularized"]
+    assert np.abs(fit.evaluate(t) - truth).max() < 0.05
