@@ -12,13 +12,16 @@ hand; it is retargeted onto the same hand:
 * pass 2 with 2 worker processes: the speed-up (spawn start-up included);
 * the thesis authors' setup (NLopt LD_MMA, forward differences step 1e-3,
   100 evaluations, no bounds, unsquared distances) on the first frames, as
-  the ratio to beat.
+  the ratio to beat;
+* end to end (``--sequence 700``): the generated reach-grasp-lift-release
+  source motion, 700 frames, through ``pipeline.run`` with 2 processes.
 
 Targets (issue 12): <= 20 ms per pass-2 frame per core (timed with one
 BLAS thread: OPENBLAS_NUM_THREADS=1 unless set).  Prints a table;
 ``--write FILE`` puts it into docs/benchmarks.md.
 """
 import argparse
+import json
 import os
 import pathlib
 import sys
@@ -111,13 +114,176 @@ def build_problem(rig, F, n_contacts, seed=0):
     return prob, th
 
 
+def end_to_end(n_frames=700, n_control=80, workers=2):
+    """The generated reach-grasp-lift-release (assets/retarget_scene.py, 120
+    fps) retargeted onto the same hand with the pipeline on arrays
+    (``pipeline.run``: contacts, transfer, pass 1, pass 2 in ``workers``
+    processes, refinement, fit; no bake): tip/knuckle markers and one chart
+    per finger and the palm drawn from the bones.  Returns a dict of timings
+    and quality numbers."""
+    import tempfile
+    import bpy
+    import contact_edit_ext
+    if not hasattr(bpy.types.Scene, "contact_edit_retarget"):
+        sys.modules.pop("contact_edit_ext.operators", None)     # the real operators package this time
+        contact_edit_ext.register()
+    from assets import retarget_scene
+    from contact_edit_ext.operators import bridge
+    from contact_edit_ext.operators.retarget import annotations as ann
+    from contact_edit_ext.operators.retarget.ops import pair_by_name
+    from contact_edit_ext.operators.retarget.sequence import read_sequence
+    from contact_edit_ext.solvers.retarget import pipeline, refine
+    t0 = time.perf_counter()
+    sc = retarget_scene.build(pathlib.Path(tempfile.mkdtemp()), n_frames=n_frames, n_control=n_control,
+                              targets=False, save=False)
+    ob = bpy.data.objects
+    hand, arm, src = ob[sc.objects["same_hand"]], ob[sc.objects["same_rig"]], ob[sc.objects["source"]]
+    fingers = ann.annotate_from_bones(hand, arm)
+    ann.copy_by_topology(hand, src, groups=[f"{k} {f}" for f in fingers for k in ("tip", "knuckle")])
+    s = bpy.context.scene.contact_edit_retarget
+    s.source, s.object, s.table, s.target_rig, s.target_hand = src, ob[sc.objects["object"]], \
+        ob[sc.objects["table"]], arm, hand
+    pair_by_name(s)
+    rig = bridge.rig_from_blender(arm, hand)
+    t_build = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    seq = read_sequence(bpy.context, src, s.object, s.table)
+    atlas = ann.atlas_from_settings(bpy.context, s)
+    markers = ann.markers_from_settings(s)
+    t_read = time.perf_counter() - t0
+    res = pipeline.run(seq, rig, atlas, markers, pipeline.RetargetOptions(workers=workers, n_control=n_control))
+    fitted = res.spline.evaluate(np.arange(seq.n_frames))
+    rot = np.array([k == "rot" for k in res.kinds])
+    contact = res.contacts.per_frame > 0
+    err = np.abs(fitted - sc.motion.theta)[contact][:, rot]
+    return {"frames": seq.n_frames, "dofs": rig.n_dofs, "build_s": t_build, "read_s": t_read,
+            "timings": res.timings, "refine": res.stats["refine"],
+            "fitted_max_err": float(err.max()), "fitted_median_err": float(np.median(err)),
+            "violations": int((refine.acceleration(fitted, seq.fps, res.kinds) > 500.0).sum()),
+            "pairs_per_frame": float(res.contacts.per_frame[contact].mean())}
+
+
+TIPS = ["tip thumb", "tip index", "tip middle", "tip ring"]     # thumb first (DexPilot)
+PALM = "knuckle middle"
+
+
+def targets_comparison(images=None, n_frames=48, n_control=18, fps=30.0, every=4, rounds=3):
+    """Ours vs fingertip IK vs DexPilot vs the authors' setup on the two
+    different targets (the test data of tests/bpy_module/test_retarget_targets.py):
+    ``retarget_run`` EXEC, then the baselines from our fitted root with our
+    refinement and fit, the authors' per-frame solve (LD_MMA) from our
+    pass-1 root, each measured on our transferred contacts.  Writes
+    ``retarget_<target>.png`` plots into ``images`` when given.  Returns
+    {target: {method: summary}}."""
+    import tempfile
+    import bpy
+    import contact_edit_ext
+    if not hasattr(bpy.types.Scene, "contact_edit_retarget"):
+        sys.modules.pop("contact_edit_ext.operators", None)
+        contact_edit_ext.register()
+    from assets import retarget_scene
+    from contact_edit_ext.operators.retarget import annotations as ann, state
+    from contact_edit_ext.operators.retarget.ops import pair_by_name
+    from contact_edit_ext.solvers.retarget import baselines, metrics, passes, pipeline, refine
+    sc = retarget_scene.build(pathlib.Path(tempfile.mkdtemp()), n_frames=n_frames, n_control=n_control, fps=fps,
+                              save=False)
+    ob = bpy.data.objects
+    hand, arm, src = ob[sc.objects["same_hand"]], ob[sc.objects["same_rig"]], ob[sc.objects["source"]]
+    fingers = ann.annotate_from_bones(hand, arm)
+    ann.copy_by_topology(hand, src, groups=[f"{k} {f}" for f in fingers for k in ("tip", "knuckle")])
+    out = {}
+    for role in ("variant", "robot"):
+        rig_ob, skin_ob = ob[sc.objects[f"{role}_rig"]], ob[sc.objects[f"{role}_hand"]]
+        ann.annotate_from_bones(skin_ob, rig_ob)
+        s = bpy.context.scene.contact_edit_retarget
+        s.source, s.object, s.table, s.target_rig, s.target_hand = src, ob[sc.objects["object"]], \
+            ob[sc.objects["table"]], rig_ob, skin_ob
+        pair_by_name(s)
+        rep_path = pathlib.Path(tempfile.mkdtemp()) / "run.json"
+        t0 = time.perf_counter()
+        bpy.ops.contact_edit.retarget_run(n_control=n_control, measure_every=every, rounds=rounds,
+                                          report_path=str(rep_path))
+        t_run = time.perf_counter() - t0
+        sess = state.session(bpy.context)
+        prob, res, rig, seq = sess.problem, sess.result, sess.rig, sess.seq
+        kinds = res.kinds
+        F = len(res.frames)
+        ours = res.spline.evaluate(np.arange(F))
+        lo, hi = pipeline.fit_bounds(rig)
+        names = list(sess.markers.names)
+        tips = [names.index(n) for n in TIPS]
+        curves = {"ours": ours}
+        for name, B in (("fingertip IK", baselines.fingertip_from_markers(prob, tips)),
+                        ("DexPilot", baselines.dexpilot_from_markers(prob, tips, names.index(PALM)))):
+            curves[name] = baselines.smoothed(B, ours, n_control, lo, hi, rounds=rounds)[0]
+        t0 = time.perf_counter()
+        auth = passes.run_frames(prob, np.arange(F), res.theta_root, res.theta_root, method="authors")
+        t_auth = (time.perf_counter() - t0) / F
+        curves["authors' setup (per frame, unsmoothed)"] = auth.thetas
+        out[role] = {}
+        per = {}
+        for name, th in curves.items():
+            viol = (refine.acceleration(th, prob.fps, kinds) > 500.0).sum(axis=1)
+            m = metrics.retarget_metrics(rig, th, prob, seq, violations=viol, every=every, self_intersection=False)
+            out[role][name] = m.summary
+            per[name] = m.per_frame
+        out[role]["_run_s"], out[role]["_authors_ms"] = t_run, t_auth * 1e3
+        out[role]["_pass2_ms"] = json.loads(rep_path.read_text())["solve"]["pass2_per_frame_ms"]
+        if images:
+            _plot(pathlib.Path(images) / f"retarget_{role}.png", role, per, every)
+    return out
+
+
+def _plot(path, role, per, every):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(1, 2, figsize=(10, 3.4))
+    for name, p in per.items():
+        f = np.arange(len(p["contact_mean"]))
+        ax[0].plot(f, p["contact_mean"] * 1e3, label=name)
+        m = np.isfinite(p["object_percent"])
+        ax[1].plot(f[m], p["object_percent"][m], marker="o", ms=3, label=name)
+    ax[0].set(xlabel="frame", ylabel="contact distance, mean (mm)", title=f"{role}: contact distance")
+    ax[1].set(xlabel=f"frame (every {every}th measured)", ylabel="% of hand volume",
+              title=f"{role}: hand-object intersection")
+    ax[0].legend(fontsize=7)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def comparison_table(out):
+    rows = ["| target | method | contact distance mean (mm) | normal alignment | hand-object % (mean / max) | "
+            "table % max | acc. violations | marker error mean (mm) |", "|---|---|---|---|---|---|---|---|"]
+    for role, methods in out.items():
+        for name, s in methods.items():
+            if name.startswith("_"):
+                continue
+            rows.append(f"| {role} | {name} | {s['contact']['mean'] * 1e3:.2f} | {s['contact']['normal_alignment']:.2f} "
+                        f"| {s['object']['mean_percent']:.2f} / {s['object']['max_percent']:.2f} | "
+                        f"{s['table']['max_percent']:.2f} | {int(s['violations']['sum'])} | "
+                        f"{s['marker']['mean'] * 1e3:.1f} |")
+    return "\n".join(rows)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=48)
     ap.add_argument("--contacts", type=int, default=500)
     ap.add_argument("--authors-frames", type=int, default=3)
     ap.add_argument("--write", help="write the Markdown table to this file")
+    ap.add_argument("--sequence", type=int, default=700, help="frames of the end-to-end run (0: skip)")
+    ap.add_argument("--targets", help="run the variant/robot comparison and write its table and plots "
+                    "(retarget_*.png) into this directory")
     args = ap.parse_args(argv)
+    if args.targets:
+        setup()
+        out = targets_comparison(args.targets)
+        print(comparison_table(out))
+        print(json.dumps({r: {k: v for k, v in m.items() if k.startswith("_")} for r, m in out.items()}))
+        return 0
     rig = setup()
     from contact_edit_ext.solvers.retarget import passes, pose
     prob, truth = build_problem(rig, args.frames, args.contacts)
@@ -158,6 +324,19 @@ def main(argv=None):
              f"{err[:, ~rot].max() * 1e3:.3f} mm on locations.  Authors' setup per frame / ours: "
              f"{np.median(t_auth) / np.median(r1.cpu):.0f}x the CPU time, "
              f"{d_auth.mean() / max(np.nanmean(r1.contact_mean[:nA]), 1e-12):.0f}x the contact distance."]
+    if args.sequence:
+        e = end_to_end(args.sequence, n_control=max(18, min(80, args.sequence // 8)))
+        T = e["timings"]
+        steps = ", ".join(f"{k[:-2]} {v:.1f} s" for k, v in T.items() if k != "total_s")
+        lines += ["", f"End to end, {e['frames']} frames at 120 fps of the generated reach-grasp-lift-release "
+                  f"(assets/retarget_scene.py) onto the same hand ({e['dofs']} DOF; tip and knuckle markers, "
+                  f"a chart per finger and the palm; {e['pairs_per_frame']:.0f} transferred pairs per contact "
+                  f"frame), `pipeline.run` with 2 processes, no bake: **{T['total_s']:.1f} s** "
+                  f"(target <= 60 s; {steps}; reading the {e['frames']} evaluated frames and the atlas "
+                  f"{e['read_s']:.1f} s more).  Refinement: {e['refine']['rounds']} rounds, "
+                  f"{e['refine']['invalid_samples']} samples left out; fitted curves vs the generating angles on "
+                  f"contact frames: median {e['fitted_median_err']:.3f}, max {e['fitted_max_err']:.3f} rad; "
+                  f"acceleration violations left on the fitted curves: {e['violations']}."]
     text = "\n".join(lines)
     print(text)
     if args.write:

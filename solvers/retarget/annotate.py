@@ -34,8 +34,29 @@ class FingerBones:
     palm: np.ndarray
 
 
+JITTER = 0.03          # radians: a missed ray is retried tilted by this much (8 directions, then twice as far)
+
+
 def _hit(mesh, origins, dirs, what):
-    f, b, t = ray_hits(mesh, origins, dirs)
+    """First skin hits of rays; a ray that misses (it can slip through a
+    vertex or an edge exactly on its line, e.g. a fingertip's pole) is
+    retried tilted by ``JITTER`` and 2 ``JITTER`` radians in 8 directions."""
+    O = np.asarray(origins, float).reshape(-1, 3)
+    D = _unit(np.asarray(dirs, float).reshape(-1, 3))
+    f, b, t = ray_hits(mesh, O, D)
+    for i in np.flatnonzero(f < 0):
+        d = D[i]
+        a = np.cross(d, (1.0, 0.0, 0.0) if abs(d[0]) < 0.9 else (0.0, 1.0, 0.0))
+        a /= np.linalg.norm(a)
+        c = np.cross(d, a)
+        phi = np.arange(8) * np.pi / 4
+        tilt = np.concatenate([np.full(8, JITTER), np.full(8, 2 * JITTER)])
+        side = np.cos(np.tile(phi, 2))[:, None] * a + np.sin(np.tile(phi, 2))[:, None] * c
+        cand = np.cos(tilt)[:, None] * d + np.sin(tilt)[:, None] * side
+        fi, bi, ti = ray_hits(mesh, np.repeat(O[i:i + 1], len(cand), 0), cand)
+        ok = np.flatnonzero(fi >= 0)
+        if len(ok):
+            f[i], b[i] = fi[ok[0]], bi[ok[0]]
     if (f < 0).any():
         raise ContactEditError(f"No skin around {what}: is the skin around the bones?")
     return f, b

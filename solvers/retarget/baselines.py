@@ -132,3 +132,49 @@ def dexpilot_problem(problem, source_tips, source_palm, tip_faces, tip_bary, pal
                            marker_xyz=np.zeros((F, 0, 3)), marker_weights=np.zeros(0),
                            contacts=[FrameContacts.empty() for _ in range(F)], key_vectors=kv,
                            locked=_locked(problem, lock_root))
+
+
+# ----------------------------------------------- baselines from our own markers
+def marker_rows(problem, rows):
+    """Source positions (F, k, 3) and target rest-skin points (faces (k,),
+    bary (k, 3)) of the problem's marker rows ``rows`` (k,)."""
+    rows = args.indices("marker rows", np.reshape(rows, -1), len(problem.marker_faces), "markers")
+    return problem.marker_xyz[:, rows], problem.marker_faces[rows], problem.marker_bary[rows]
+
+
+def fingertip_from_markers(problem, tip_rows, lock_root=True):
+    """:func:`fingertip_problem` on the problem's own tip markers (rows
+    ``tip_rows``): the same source and target points our solve sees."""
+    src, tf, tb = marker_rows(problem, tip_rows)
+    return fingertip_problem(problem, src, tf, tb, lock_root=lock_root)
+
+
+def dexpilot_from_markers(problem, tip_rows, palm_row, lock_root=True, **projection):
+    """:func:`dexpilot_problem` on the problem's markers: fingertips
+    ``tip_rows`` (thumb first), the palm point ``palm_row`` (a marker on the
+    palm or the back of the hand); ``scaling`` by :func:`hand_scale` from
+    the target's rest skin."""
+    if len(np.reshape(tip_rows, -1)) < 2:
+        raise ContactEditError("DexPilot needs at least two fingertips (the thumb first)")
+    src, tf, tb = marker_rows(problem, tip_rows)
+    palm, pf, pb = marker_rows(problem, [palm_row])
+    rig = problem.rig
+    rest = rig.binding(np.concatenate([pf, tf]), np.vstack([pb, tb])).X
+    scaling = hand_scale(src, palm[:, 0], rest[1:], rest[0])
+    return dexpilot_problem(problem, src, palm[:, 0], tf, tb, pf[0], pb[0], scaling=scaling,
+                            lock_root=lock_root, **projection)
+
+
+def smoothed(problem, root_thetas, n_control, lower=None, upper=None, threshold=500.0, rounds=20, workers=1):
+    """A baseline's motion with our smoothing (thesis 6.3.2: the same root,
+    the same refinement and spline fit): pass 2 from ``root_thetas`` (F, D),
+    the finite-acceleration refinement, the bounded B-spline; returns
+    (fitted (F, D), pass-2 thetas (F, D), the ``refine.Refinement``)."""
+    from . import passes, refine, spline
+    p2 = passes.pass2(problem, root_thetas, workers=workers)
+    kinds = [d.kind for d in problem.rig.dofs]
+    ref = refine.refine(p2, problem.fps, kinds, lambda fr, seeds: passes.resolve(problem, fr, seeds),
+                        threshold=threshold, rounds=rounds)
+    n = min(int(n_control), max(4, problem.n_frames))
+    sp = spline.fit(ref.thetas, n, lower, upper, mask=~ref.invalid)
+    return sp.evaluate(np.arange(problem.n_frames)), p2, ref

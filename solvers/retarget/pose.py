@@ -153,6 +153,7 @@ class PoseObjective:
         self.pair_w = pw
         self.s_dist = np.sqrt(w["distance"] * pw)
         self.s_norm = np.sqrt(w["normal"] * pw)
+        self.a_tangent = float(np.sqrt(w.get("tangent", 1.0)))
         self.scale = np.array([u if d.kind == "loc" else 1.0 for d in rig.dofs])
         self.prior_dofs = np.flatnonzero(problem.free_prior)
         self.s_prior = np.sqrt(w["prior"]) / self.scale[self.prior_dofs]
@@ -176,10 +177,20 @@ class PoseObjective:
             d = self.problem.table.sdf(P[s["table"]])
             out["table"] = self.s_table * np.maximum(-d, 0.0) / u
         Pc, Uc = P[s["contact"]], U[s["contact"]]
-        out["distance"] = (self.s_dist[:, None] * (Pc - self.q) / u).ravel()
+        out["distance"] = (self.s_dist[:, None] * self._slide(Pc - self.q) / u).ravel()
         out["normal"] = self.s_norm * (1.0 + (Uc * self.n_obj).sum(axis=1))
         out["prior"] = self.s_prior * (th[self.prior_dofs] - self.prior[self.prior_dofs])
         return out
+
+    def _slide(self, d):
+        """The contact offsets (c, 3) or their Jacobians (c, 3, D) with the
+        component tangent to the object scaled by ``a`` = sqrt(tangent):
+        a d + (1 - a) (n_o . d) n_o (a = 1: the plain L2 distance)."""
+        a = self.a_tangent
+        if a == 1.0:
+            return d
+        n = self.n_obj if d.ndim == 2 else self.n_obj[:, :, None]
+        return a * d + (1.0 - a) * (d * n).sum(axis=1, keepdims=True) * n
 
     def residuals(self, x):
         self.n_eval += 1
@@ -202,7 +213,7 @@ class PoseObjective:
             g = self.problem.table.sdf_grad(Pt)
             pen = (parts["table"] > 0)[:, None]
             blocks.append(np.where(pen, -self.s_table / u * (JP[s["table"]] * g[:, None, :]).sum(axis=2), 0.0))
-        blocks.append((self.s_dist[:, None, None] / u * JPt[s["contact"]]).reshape(-1, D))
+        blocks.append((self.s_dist[:, None, None] / u * self._slide(JPt[s["contact"]])).reshape(-1, D))
         blocks.append(self.s_norm[:, None] * (JU[s["contact"]] * self.n_obj[:, None, :]).sum(axis=2))
         Jp = np.zeros((len(self.prior_dofs), D))
         Jp[np.arange(len(self.prior_dofs)), self.prior_dofs] = self.s_prior

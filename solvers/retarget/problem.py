@@ -24,7 +24,11 @@ grasp solver):
 * ``prior``    lambda_j per rad^2 (per u^2 for location DOFs) on the NON-root
   DOFs, towards the frame's prior (the pass-1 seed: fingers at rest; in
   refinement the interpolated seed)
-* ``vector``   per key vector and cm^2 (DexPilot baseline only).
+* ``vector``   per key vector and cm^2 (DexPilot baseline only)
+* ``tangent``  the factor on the part of a contact's offset p_c - q_c that is
+  tangent to the object (n_o's plane): 1 = the plain L2 distance of
+  Eq. 6.5; below 1 the transferred contact may slide along the object
+  surface (the gap along n_o keeps its full weight).
 
 The thesis authors use weights 1 and prior 50 on *unsquared* distances (cm)
 and an L1 prior (DESIGN.md §8); our defaults are chosen for the squared
@@ -46,7 +50,7 @@ from ...contact_edit import args
 from ...contact_edit.errors import ContactEditError
 
 DEFAULT_WEIGHTS = {"marker": 1.0, "distance": 1.0, "normal": 1.0, "table": 1000.0, "prior": 0.01,
-                   "vector": 1.0}
+                   "vector": 1.0, "tangent": 1.0}
 TABLE_SAMPLES = 256            # target vertices sampled for Gamma_T when none are given
 
 
