@@ -89,6 +89,7 @@ class TransferredContacts:
     object_normals_local: list
     counts: dict = field(default_factory=dict)
     time: float = 0.0
+    charts: list = None               # per frame (c,) the chart of each contact (None: unknown)
 
     @property
     def per_frame(self):
@@ -109,9 +110,11 @@ def transfer_contacts(atlas, source_contacts):
     kept = np.asarray(tr.kept, bool)
     ol = np.concatenate(source_contacts.object_local)
     on = np.concatenate(source_contacts.object_normals_local)
-    out = TransferredContacts([], [], [], [])
+    out = TransferredContacts([], [], [], [], charts=[])
+    chart = np.asarray(tr.assignment.chart, np.int64)
     for f in range(F):
         sel = np.flatnonzero((frame == f) & kept)
+        out.charts.append(chart[sel])
         out.hand_faces.append(np.asarray(tr.faces, np.int64)[sel])
         out.hand_bary.append(np.asarray(tr.bary, float)[sel])
         out.object_local.append(ol[sel])
@@ -130,9 +133,11 @@ def build_problem(seq, rig, transferred, markers, weights=None, table_vertices=N
         M = seq.object_matrices[f]
         R, t = M[:3, :3], M[:3, 3]
         n = transferred.object_normals_local[f] @ R.T
+        groups = transferred.charts[f] if transferred.charts is not None else None
         contacts.append(FrameContacts(transferred.hand_faces[f], transferred.hand_bary[f],
                                       transferred.object_local[f] @ R.T + t,
-                                      n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)))
+                                      n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12),
+                                      groups=groups))
     table = seq.table
     return RetargetProblem(rig=rig, fps=seq.fps, marker_faces=markers.target_faces,
                            marker_bary=markers.target_bary, marker_xyz=markers.source_world(seq),
@@ -287,7 +292,8 @@ def run(seq, rig, atlas, markers, options=None, progress=None, stop=None, source
     res.theta_pass2 = passes.pass2(prob, res.theta_root, workers=opt.workers, progress=cb("pass 2"), stop=stop)
     T["pass2_s"] = time.perf_counter() - t
     t = time.perf_counter()
-    ref = refine_mod.refine(res.theta_pass2, seq.fps, kinds, lambda fr, seeds: passes.resolve(prob, fr, seeds),
+    ref = refine_mod.refine(res.theta_pass2, seq.fps, kinds,
+                            lambda fr, seeds: passes.resolve(prob, fr, seeds, workers=opt.workers, stop=stop),
                             threshold=opt.acc_threshold, rounds=opt.rounds)
     res.theta, res.invalid = ref.thetas, ref.invalid
     T["refine_s"] = time.perf_counter() - t
