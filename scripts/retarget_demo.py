@@ -28,7 +28,7 @@ import sys
 import time
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-DENSE_WEIGHT = 1000.0        # the dense identity markers define the pose (tests/bpy_module/test_retarget_pipeline.py)
+DENSE_WEIGHT = 1000.0        # the dense identity markers define the pose (tests/bpy_module/test_retarget_blender.py)
 
 
 def annotate(sc, dense=True):
