@@ -130,7 +130,7 @@ def end_to_end(n_frames=700, n_control=80, workers=2):
     from assets import retarget_scene
     from contact_edit_ext.operators import bridge
     from contact_edit_ext.operators.retarget import annotations as ann
-    from contact_edit_ext.operators.retarget.ops import pair_by_name
+    from contact_edit_ext.operators.retarget.annotate_ops import pair_by_name
     from contact_edit_ext.operators.retarget.sequence import read_sequence
     from contact_edit_ext.solvers.retarget import pipeline, refine
     t0 = time.perf_counter()
@@ -183,7 +183,7 @@ def targets_comparison(images=None, n_frames=48, n_control=18, fps=30.0, every=4
         contact_edit_ext.register()
     from assets import retarget_scene
     from contact_edit_ext.operators.retarget import annotations as ann, state
-    from contact_edit_ext.operators.retarget.ops import pair_by_name
+    from contact_edit_ext.operators.retarget.annotate_ops import pair_by_name
     from contact_edit_ext.solvers.retarget import baselines, metrics, passes, pipeline, refine
     sc = retarget_scene.build(pathlib.Path(tempfile.mkdtemp()), n_frames=n_frames, n_control=n_control, fps=fps,
                               save=False)

@@ -36,7 +36,7 @@ def annotate(sc, dense=True):
     filled in; returns the settings."""
     import bpy
     from contact_edit_ext.operators.retarget import annotations as ann
-    from contact_edit_ext.operators.retarget.ops import pair_by_name
+    from contact_edit_ext.operators.retarget.annotate_ops import pair_by_name
     ob = bpy.data.objects
     hand, arm, src = ob[sc.objects["same_hand"]], ob[sc.objects["same_rig"]], ob[sc.objects["source"]]
     fingers = ann.annotate_from_bones(hand, arm)         # '<finger> axis' patches, 'tip/knuckle <finger>' groups

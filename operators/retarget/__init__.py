@@ -4,7 +4,7 @@ contacts, transfer, solve, refine, fit, bake, metrics, run."""
 import bpy
 from bpy.app.handlers import persistent
 
-from . import importer, ops, panel, settings, state
+from . import annotate_ops, importer, ops, panel, settings, state
 
 
 @persistent
@@ -27,4 +27,4 @@ class _Handlers:
             bpy.utils.unregister_class(c)
 
 
-modules = (settings, ops, _Handlers, panel)
+modules = (settings, ops, annotate_ops, _Handlers, panel)

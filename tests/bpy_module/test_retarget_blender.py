@@ -18,7 +18,7 @@ sys.path.insert(0, str(ROOT))
 
 from contact_edit_ext.operators.retarget import annotations as ann  # noqa: E402
 from contact_edit_ext.operators.retarget import state  # noqa: E402
-from contact_edit_ext.operators.retarget.ops import pair_by_name  # noqa: E402
+from contact_edit_ext.operators.retarget.annotate_ops import pair_by_name  # noqa: E402
 from contact_edit_ext.solvers.retarget import refine  # noqa: E402
 
 N_FRAMES, N_CONTROL = 48, 18
@@ -184,6 +184,20 @@ def test_annotation_preset_round_trip(scene, tmp_path, monkeypatch):
     assert np.abs(t0.bary[t0.kept] - t1.bary[t1.kept]).max() < 1e-9
     with pytest.raises(RuntimeError, match="No retargeting preset"):
         bpy.ops.contact_edit.retarget_preset_apply(name="nope")
+
+
+def test_annotate_operator_pairs_a_four_finger_target(scene):
+    """Annotate from Bones on the variant (no little finger): every source
+    chart is listed, the little finger's with an empty target (dropped)."""
+    s = _settings(scene, scene.objects["variant_rig"], scene.objects["variant_hand"], dense=False)
+    assert bpy.ops.contact_edit.retarget_annotate(armature=scene.objects["variant_rig"],
+                                                  skin=scene.objects["variant_hand"]) == {"FINISHED"}
+    charts = {c.source_patch: c.target_patch for c in s.charts}
+    assert charts["little axis"] == "" and charts["index axis"] == "index axis" and charts["palm axis"]
+    assert {m.source_patch for m in s.markers} >= {"tip thumb", "tip index", "knuckle ring"}
+    assert not any(m.source_patch.endswith("little") for m in s.markers)
+    with pytest.raises(RuntimeError, match="No object named"):
+        bpy.ops.contact_edit.retarget_annotate(armature="nope")
 
 
 def test_annotations_and_baked_action_survive_save_and_reload(scene, tmp_path):

@@ -30,7 +30,7 @@ sys.path.insert(0, str(ROOT))
 
 from contact_edit_ext.operators.retarget import annotations as ann  # noqa: E402
 from contact_edit_ext.operators.retarget import state  # noqa: E402
-from contact_edit_ext.operators.retarget.ops import pair_by_name  # noqa: E402
+from contact_edit_ext.operators.retarget.annotate_ops import pair_by_name  # noqa: E402
 from contact_edit_ext.solvers.retarget import baselines, metrics, pipeline, refine  # noqa: E402
 
 N_FRAMES, N_CONTROL, FPS = 48, 18, 30.0
