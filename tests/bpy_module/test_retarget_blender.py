@@ -64,7 +64,9 @@ def _run(tmp_path, **kw):
 
 def test_same_hand_with_identity_annotations_recovers_the_motion(scene, tmp_path):
     _settings(scene, scene.objects["same_rig"], scene.objects["same_hand"], dense=True)
-    rep, sess = _run(tmp_path)
+    # 48 frames at 120 fps: the generating motion itself reaches ~800 deg/s (fps x second difference), so
+    # the authors' 500 would flag true samples; with them left out, the fit bridges those frames smoothly
+    rep, sess = _run(tmp_path, acc_threshold=2000.0)
     truth = scene.motion.theta
     res = sess.result
     contact = np.array([len(c) for c in sess.transferred.hand_faces]) > 0
@@ -75,6 +77,7 @@ def test_same_hand_with_identity_annotations_recovers_the_motion(scene, tmp_path
     ef = np.abs(fitted - truth)[contact][:, rot]
     print("recovery max error pass2 / fitted (rad):", e2.max(), ef.max())
     assert e2.max() < 0.02 and ef.max() < 0.02
+    assert rep["refine"]["invalid_samples"] == 0
     loc = ~rot
     assert np.abs(fitted - truth)[contact][:, loc].max() < 2e-3          # the root, metres
     t = rep["transfer"]
