@@ -54,19 +54,6 @@ KNOWN_HOLD_FAILURES = {("leap", "CE_Box"): OPEN_BUG,
                        ("leap", "CE_Cylinder"): OPEN_BUG}
 
 
-@pytest.fixture(scope="module")
-def robots(registered):
-    from contact_edit_ext.operators import robots as mod
-    if not mod.ops.CONTACTEDIT_OT_import_robot_hand.is_registered:
-        for m in mod.modules:
-            m.register()
-        yield
-        for m in reversed(mod.modules):
-            m.unregister()
-    else:
-        yield
-
-
 class Imported:
     """A robot hand imported into the open scene, at the identity placement:
     armature, wrapper, model, the hand's pads and DOF map."""
@@ -107,7 +94,7 @@ class Imported:
 
 
 @pytest.fixture(scope="module")
-def imported(robots):
+def imported(registered):
     bpy.ops.wm.open_mainfile(filepath=str(SCENE))
     cache = {}
 
@@ -176,7 +163,7 @@ def _blender_pose(arm, rig):
     return np.array([np.array(arm.pose.bones[n].matrix) for n in rig.names])
 
 
-def test_slide_dofs_and_mimic_couplings_match_blender(robots, tmp_path):
+def test_slide_dofs_and_mimic_couplings_match_blender(registered, tmp_path):
     """The toy gripper (URDF mimic jb = 0.1 - ja, prismatic jc): the bridge's
     rig has the slide as a location DOF with the joint's range, moves b with
     a by the mimic relation, and its FK = Blender's evaluated pose (drivers
@@ -208,7 +195,7 @@ def test_slide_dofs_and_mimic_couplings_match_blender(robots, tmp_path):
 
 
 @pytest.mark.skipif(not ROBOTIQ.exists(), reason="../shared/data/hands is absent")
-def test_robotiq_rig_follows_the_fitted_four_bars(robots):
+def test_robotiq_rig_follows_the_fitted_four_bars(registered):
     """The 2F-85: one free DOF (left_driver); the rig moves the right driver
     (exact) and the six fitted loop joints with it, as Blender's drivers do;
     the solver's Jacobian sees the whole finger move with the driver."""

@@ -30,20 +30,6 @@ ROBOTIQ = SHARED / "robotiq_2f85_mjcf" / "2f85.xml"
 VOXEL = 0.004
 
 
-@pytest.fixture(scope="module")
-def robots(registered):
-    """The robot-hand operators registered on top of the extension."""
-    from contact_edit_ext.operators import robots as mod
-    if not mod.ops.CONTACTEDIT_OT_import_robot_hand.is_registered:
-        for m in mod.modules:
-            m.register()
-        yield
-        for m in reversed(mod.modules):
-            m.unregister()
-    else:                                   # already wired into the extension's registration
-        yield
-
-
 def _import(path, tmp_path, **kw):
     rep_path = tmp_path / "import.json"
     assert bpy.ops.contact_edit.import_robot_hand(filepath=str(path), wrapper_voxel=VOXEL,
@@ -52,7 +38,7 @@ def _import(path, tmp_path, **kw):
 
 
 @pytest.fixture(scope="module")
-def allegro(robots, tmp_path_factory):
+def allegro(registered, tmp_path_factory):
     bpy.ops.wm.read_factory_settings(use_empty=True)
     rep = _import(ALLEGRO, tmp_path_factory.mktemp("allegro"))
     arm, wrapper = bpy.data.objects[rep["armature"]], bpy.data.objects[rep["wrapper"]]
@@ -208,7 +194,7 @@ def test_fingertip_patches_transferred_onto_a_box_solve(allegro):
     bridge.set_pose(arm, rig, rig.rest_theta)
 
 
-def test_bad_files_and_failures_leave_the_scene_as_it_was(robots, tmp_path):
+def test_bad_files_and_failures_leave_the_scene_as_it_was(registered, tmp_path):
     bpy.ops.wm.read_factory_settings(use_empty=True)
     before = (len(bpy.data.objects), len(bpy.data.meshes), len(bpy.data.armatures))
     with pytest.raises(RuntimeError, match="No robot file"):
@@ -228,7 +214,7 @@ def test_bad_files_and_failures_leave_the_scene_as_it_was(robots, tmp_path):
     assert (len(bpy.data.objects), len(bpy.data.meshes), len(bpy.data.armatures)) == before
 
 
-def test_urdf_mimic_drives_its_bone_and_prismatic_is_a_location_channel(robots, tmp_path):
+def test_urdf_mimic_drives_its_bone_and_prismatic_is_a_location_channel(registered, tmp_path):
     bpy.ops.wm.read_factory_settings(use_empty=True)
     rep = _import(TOY, tmp_path)
     arm = bpy.data.objects[rep["armature"]]
@@ -250,7 +236,7 @@ def test_urdf_mimic_drives_its_bone_and_prismatic_is_a_location_channel(robots, 
 
 
 @pytest.mark.skipif(not ROBOTIQ.exists(), reason="../shared/data/hands is absent")
-def test_robotiq_couplings_drivers_and_report(robots, tmp_path):
+def test_robotiq_couplings_drivers_and_report(registered, tmp_path):
     """The 2F-85: right driver = left driver (exact driver), the two
     four-bar loops fitted: moving the one free joint (left_driver) in
     Blender keeps both loops closed (MuJoCo's connect anchors meet)."""
@@ -287,7 +273,7 @@ def test_robotiq_couplings_drivers_and_report(robots, tmp_path):
 
 
 @pytest.mark.skipif(not LEAP.exists(), reason="../shared/data/hands is absent")
-def test_leap_imports_with_a_wrapper(robots, tmp_path):
+def test_leap_imports_with_a_wrapper(registered, tmp_path):
     bpy.ops.wm.read_factory_settings(use_empty=True)
     rep = _import(LEAP, tmp_path)
     assert rep["joints"] == 16 and rep["dofs"] == 22 and len(rep["parts"]) == 17
