@@ -66,12 +66,14 @@ def material(bpy, name, color):
     return mat
 
 
-def build_armature(bpy, spec, name="CE_HandRig"):
+def armature_from_bones(bpy, name, bones, collection=None):
+    """A new armature object ``name`` (linked to ``collection``, default the
+    scene's) with one bone per dict of ``bones`` (name, parent, head, tail,
+    z (the roll axis), connect), in rest pose; back in Object Mode."""
     arm_data = bpy.data.armatures.new(name)
     arm = bpy.data.objects.new(name, arm_data)
-    bpy.context.scene.collection.objects.link(arm)
+    (collection or bpy.context.scene.collection).objects.link(arm)
     bpy.context.view_layer.objects.active = arm
-    bones = skeleton(spec)
     bpy.ops.object.mode_set(mode="EDIT")
     eb = {}
     for b in bones:
@@ -83,6 +85,12 @@ def build_armature(bpy, spec, name="CE_HandRig"):
             e.use_connect = b["connect"]
         eb[b["name"]] = e
     bpy.ops.object.mode_set(mode="OBJECT")
+    return arm
+
+
+def build_armature(bpy, spec, name="CE_HandRig"):
+    bones = skeleton(spec)
+    arm = armature_from_bones(bpy, name, bones)
     for b in bones:
         pb = arm.pose.bones[b["name"]]
         pb.rotation_mode = "XYZ"

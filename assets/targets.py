@@ -141,20 +141,8 @@ def robot_hand(bpy, location=(0.0, 0.0, 0.0), name="CE_Robot", voxel_size=0.0025
     import mathutils
     from contact_edit_ext.operators.bridge import make_wrapper, mesh_from_arrays
     from . import build
-    arm = _link(bpy, bpy.data.objects.new(f"{name}Rig", bpy.data.armatures.new(f"{name}Rig")))
-    bpy.context.view_layer.objects.active = arm
     bones = robot_skeleton()
-    bpy.ops.object.mode_set(mode="EDIT")
-    eb = {}
-    for b in bones:
-        e = arm.data.edit_bones.new(b["name"])
-        e.head, e.tail = b["head"].tolist(), b["tail"].tolist()
-        e.align_roll(b["z"].tolist())
-        if b["parent"]:
-            e.parent = eb[b["parent"]]
-            e.use_connect = b["connect"]
-        eb[b["name"]] = e
-    bpy.ops.object.mode_set(mode="OBJECT")
+    arm = build.armature_from_bones(bpy, f"{name}Rig", bones)
     for b in bones:
         pb = arm.pose.bones[b["name"]]
         pb.rotation_mode = "XYZ"

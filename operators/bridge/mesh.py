@@ -91,6 +91,18 @@ def triangle_polygons(me):
     return np.repeat(np.arange(len(sizes), dtype=np.int64), sizes - 2)
 
 
+def evaluated_arrays(obj, depsgraph):
+    """(V, F, M): the evaluated mesh's object-space vertices and triangles
+    and its world matrix."""
+    ev = obj.evaluated_get(depsgraph)
+    me = ev.to_mesh()
+    try:
+        V, F = mesh_arrays(me)
+    finally:
+        ev.to_mesh_clear()
+    return V, F, np.array(ev.matrix_world)
+
+
 def world_arrays(obj, evaluated=False, depsgraph=None):
     """(V, F) of a mesh object in world space; ``evaluated`` uses the
     evaluated (posed, deformed) mesh."""
@@ -98,14 +110,7 @@ def world_arrays(obj, evaluated=False, depsgraph=None):
     if obj is None or obj.type != "MESH":
         raise ContactEditError(f"{getattr(obj, 'name', 'Nothing')} is not a mesh object")
     if evaluated:
-        dg = depsgraph or bpy.context.evaluated_depsgraph_get()
-        ev = obj.evaluated_get(dg)
-        me = ev.to_mesh()
-        try:
-            V, F = mesh_arrays(me)
-        finally:
-            ev.to_mesh_clear()
-        M = np.array(ev.matrix_world)
+        V, F, M = evaluated_arrays(obj, depsgraph or bpy.context.evaluated_depsgraph_get())
     else:
         V, F = mesh_arrays(obj.data)
         M = np.array(obj.matrix_world)

@@ -9,6 +9,7 @@ import bpy
 import numpy as np
 
 from ...contact_edit.errors import ContactEditError
+from ...solvers import jsonable
 from .. import bridge
 from ..store import patches
 from .settings import settings
@@ -200,15 +201,8 @@ def write_report(path, rep):
     try:
         os.makedirs(os.path.dirname(os.path.abspath(full)), exist_ok=True)
         with open(full + ".tmp", "w") as f:
-            json.dump(rep, f, indent=1, default=_json_default)
+            json.dump(rep, f, indent=1, default=jsonable.default)
         os.replace(full + ".tmp", full)
     except OSError as e:
         raise ContactEditError(f"Cannot write the report to {full}: {e.strerror or e}") from None
 
-
-def _json_default(x):
-    if isinstance(x, np.generic):
-        return x.item()
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    raise TypeError(type(x).__name__)

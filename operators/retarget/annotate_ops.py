@@ -109,11 +109,4 @@ classes = (CONTACTEDIT_OT_retarget_annotate, CONTACTEDIT_OT_retarget_preset_save
            CONTACTEDIT_OT_retarget_preset_apply)
 
 
-def register():
-    for c in classes:
-        bpy.utils.register_class(c)
-
-
-def unregister():
-    for c in reversed(classes):
-        bpy.utils.unregister_class(c)
+register, unregister = bpy.utils.register_classes_factory(classes)

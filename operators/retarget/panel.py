@@ -89,6 +89,20 @@ def _step(layout, idname, text, icon="NONE"):
     return op
 
 
+def _annotation_list(layout, s, label, coll, active):
+    """A box with the list ``coll`` of the settings and its add/remove
+    buttons; returns the box."""
+    box = layout.box()
+    box.label(text=label)
+    row = box.row()
+    row.template_list(f"CONTACTEDIT_UL_{coll}", "", s, coll, s, active, rows=3)
+    c = row.column(align=True)
+    for a in ("ADD", "REMOVE"):
+        op = c.operator("contact_edit.retarget_list_edit", text="", icon=a)
+        op.which, op.action = coll.upper(), a
+    return box
+
+
 class CONTACTEDIT_PT_retarget(bpy.types.Panel):
     bl_idname = "CONTACTEDIT_PT_retarget"
     bl_label = "Retarget"
@@ -107,28 +121,14 @@ class CONTACTEDIT_PT_retarget(bpy.types.Panel):
         r = layout.row(align=True)
         r.prop(s, "frame_start")
         r.prop(s, "frame_end")
-        box = layout.box()
-        box.label(text="Charts (source axis → target axis)")
-        row = box.row()
-        row.template_list("CONTACTEDIT_UL_charts", "", s, "charts", s, "active_chart", rows=3)
-        c = row.column(align=True)
-        for a, ic in (("ADD", "ADD"), ("REMOVE", "REMOVE")):
-            op = c.operator("contact_edit.retarget_list_edit", text="", icon=ic)
-            op.which, op.action = "CHARTS", a
+        box = _annotation_list(layout, s, "Charts (source axis → target axis)", "charts", "active_chart")
         if 0 <= s.active_chart < len(s.charts):
             ch = s.charts[s.active_chart]
             r = box.row(align=True)
             r.prop(ch, "radial_scale")
             r.prop(ch, "axis_scale")
         box.prop(s, "chart_radius")
-        box = layout.box()
-        box.label(text="Markers (source → target)")
-        row = box.row()
-        row.template_list("CONTACTEDIT_UL_markers", "", s, "markers", s, "active_marker", rows=3)
-        c = row.column(align=True)
-        for a, ic in (("ADD", "ADD"), ("REMOVE", "REMOVE")):
-            op = c.operator("contact_edit.retarget_list_edit", text="", icon=ic)
-            op.which, op.action = "MARKERS", a
+        box = _annotation_list(layout, s, "Markers (source → target)", "markers", "active_marker")
         box.operator("contact_edit.retarget_annotate", icon="BONE_DATA")
         r = box.row(align=True)
         r.operator("contact_edit.retarget_preset_save", text="Save", icon="FILE_TICK")
@@ -157,11 +157,4 @@ classes = (CONTACTEDIT_UL_charts, CONTACTEDIT_UL_markers, CONTACTEDIT_OT_retarge
            CONTACTEDIT_PT_retarget)
 
 
-def register():
-    for c in classes:
-        bpy.utils.register_class(c)
-
-
-def unregister():
-    for c in reversed(classes):
-        bpy.utils.unregister_class(c)
+register, unregister = bpy.utils.register_classes_factory(classes)

@@ -16,13 +16,10 @@ Schema (``kind`` 'contact_edit.retarget_annotations', ``schema`` 1)::
      "markers": [{"source_patch", "target_patch", "mode", "weight"}],
      "chart_radius": metres}
 """
-import json
-import os
-
 from ...contact_edit.errors import ContactEditError
 from ..bridge.surfaces import surface
 from ..store import patches as store
-from ..store.presets import preset_path, write
+from ..store import presets as library
 from ..store.reading import read
 
 KIND = "contact_edit.retarget_annotations"
@@ -64,18 +61,11 @@ def save(s, name):
             "markers": [{"source_patch": m.source_patch, "target_patch": m.target_patch, "mode": m.mode,
                          "weight": m.weight} for m in s.markers],
             "chart_radius": s.chart_radius}
-    return write(name, data)
+    return library.write(name, data)
 
 
 def _load(name):
-    path = preset_path(name)
-    if not os.path.exists(path):
-        raise ContactEditError(f"No retargeting preset named {name!r}")
-    try:
-        with open(path) as f:
-            data = json.load(f)
-    except (OSError, ValueError, UnicodeDecodeError) as e:
-        raise ContactEditError(f"Preset {name!r} cannot be read ({e}): save it again") from None
+    data = library.read(name, "retargeting preset")
     if not isinstance(data, dict) or data.get("kind") != KIND:
         raise ContactEditError(f"Preset {name!r} is not a retargeting annotation preset")
     if data.get("schema") != SCHEMA:

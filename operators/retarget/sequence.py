@@ -10,23 +10,10 @@ World space, metres (scene units)."""
 import numpy as np
 
 from ...contact_edit.errors import ContactEditError
-from ..bridge.mesh import mesh_arrays
+from ..bridge.mesh import evaluated_arrays, mesh_arrays
 from ..bridge.surfaces import surface
 
 GIVEN_CONTACTS = "contact_edit_contacts"      # object custom property: see given_contacts()
-
-
-def evaluated_local(obj, depsgraph, faces=False):
-    """The evaluated mesh's object-space vertices (V,3) and world matrix (4,4)
-    (and its triangles when ``faces``)."""
-    ev = obj.evaluated_get(depsgraph)
-    me = ev.to_mesh()
-    try:
-        V, F = mesh_arrays(me)
-    finally:
-        ev.to_mesh_clear()
-    M = np.array(ev.matrix_world)
-    return (V, M, F) if faces else (V, M)
 
 
 def frame_range(context, s):
@@ -55,7 +42,7 @@ def table_box(obj, depsgraph):
     """The table as an analytic ``problem.Box``: the object's local bounds,
     scaled, around their centre, in world space."""
     from ...solvers.retarget.problem import Box
-    V, M = evaluated_local(obj, depsgraph)
+    V, _, M = evaluated_arrays(obj, depsgraph)
     if not len(V):
         raise ContactEditError(f"The table {obj.name} has no vertices")
     lo, hi = V.min(axis=0), V.max(axis=0)
@@ -123,7 +110,7 @@ def iter_sequence(context, source, obj, table=None, frames=None):
         for i, f in enumerate(frames):
             sc.frame_set(int(f))
             dg = context.evaluated_depsgraph_get()
-            V, M, F = evaluated_local(source, dg, faces=True)
+            V, F, M = evaluated_arrays(source, dg)
             if len(V) != rest.n_vertices or len(F) != len(Fh):
                 raise ContactEditError(f"{source.name} changes its vertex count at frame {f}: the source "
                                        "hand must keep one topology over the motion")

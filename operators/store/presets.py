@@ -44,16 +44,22 @@ def save(obj, items, name):
         dict(patches.read(obj, it).to_dict(), color=list(it.color)) for it in items]})
 
 
-def load(name):
+def read(name, what="preset"):
+    """The JSON of preset ``name`` (a ContactEditError naming it as ``what``
+    when it is absent or unreadable)."""
     path = preset_path(name)
     if not os.path.exists(path):
-        raise ContactEditError(f"No preset named {name!r} in {preset_dir()}")
+        raise ContactEditError(f"No {what} named {name!r} in {preset_dir()}")
     try:
         with open(path) as f:
-            data = json.load(f)
+            return json.load(f)
     except (OSError, ValueError, UnicodeDecodeError) as e:
         raise ContactEditError(f"Preset {name!r} cannot be read ({type(e).__name__}: {e}): "
                                "save it again") from None
+
+
+def load(name):
+    data = read(name)
     check(data, name)
     return dict(data, name=name)          # messages name the preset as the library does
 

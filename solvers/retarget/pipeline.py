@@ -23,6 +23,7 @@ import numpy as np
 
 from ...contact_edit import args
 from ...contact_edit.errors import ContactEditError
+from .. import jsonable
 
 SCHEMA = 1
 
@@ -217,7 +218,7 @@ class RetargetResult:
                                 ("contact_object_local", c.object_local, 3),
                                 ("contact_object_normals", c.object_normals_local, 3)):
                 arrays[key] = np.concatenate(lst) if n.sum() else np.zeros((0,) if w is None else (0, w))
-        arrays["meta"] = np.array(json.dumps(meta, default=_json))
+        arrays["meta"] = np.array(json.dumps(meta, default=jsonable.default))
         try:
             np.savez_compressed(path, **arrays)
         except OSError as e:
@@ -257,14 +258,6 @@ def fit_bounds(rig):
     full = np.array([d.kind == "rot" for d in rig.dofs]) & (hi - lo >= 2 * np.pi - 1e-6)
     lo[full], hi[full] = -np.inf, np.inf
     return lo, hi
-
-
-def _json(x):
-    if isinstance(x, np.generic):
-        return x.item()
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    raise TypeError(type(x).__name__)
 
 
 def run(seq, rig, atlas, markers, options=None, progress=None, stop=None, source_contacts=None):

@@ -160,7 +160,6 @@ def test_annotation_preset_round_trip(scene, tmp_path, monkeypatch):
     from contact_edit_ext.operators.retarget import presets
     from contact_edit_ext.operators.store import presets as library
     monkeypatch.setattr(library, "preset_dir", lambda: str(tmp_path))
-    monkeypatch.setattr(presets, "preset_path", lambda n: str(tmp_path / f"{n}.json"))
     s = _settings(scene, scene.objects["same_rig"], scene.objects["same_hand"], dense=False)
     s.charts[0].radial_scale = 1.3
     before = ([(c.source_patch, c.target_patch, c.radial_scale) for c in s.charts],
