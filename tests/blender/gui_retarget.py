@@ -185,8 +185,19 @@ def a_panel():
     request("hover", path=[[500, 450]], shot="retarget_panel.png")
 
 
+# The cancelled run is made long whatever the machine's speed, as an artist
+# would by asking for many refinement rounds at a tiny acceleration threshold
+# (every frame re-solved each round): Esc always lands while it runs. The
+# panel's own values are restored for the run that finishes (d).
+LONG_RUN = {"rounds": 1000, "acc_threshold": 0.001}
+
+
 @step
 def b_start():
+    s = bpy.context.scene.contact_edit_retarget
+    CTX["settings"] = {k: getattr(s, k) for k in LONG_RUN}
+    for k, v in LONG_RUN.items():
+        setattr(s, k, v)
     CTX["t0"] = time.time()
     CTX["samples"].clear()
     R.S["records"]["b_op"] = invoke(REPORT_CANCEL)
@@ -229,6 +240,10 @@ def c_after():
 
 @step
 def d_start():
+    s = bpy.context.scene.contact_edit_retarget
+    for k, v in CTX["settings"].items():
+        setattr(s, k, v)
+    R.S["records"]["d_settings"] = {k: getattr(s, k) for k in LONG_RUN}
     CTX["t0"] = time.time()
     CTX["samples"].clear()
     R.S["records"]["d_op"] = invoke(REPORT)

@@ -18,6 +18,11 @@ from test_real_blender import CHROOTS, ROOT, chroot_zip, present, window_run  # 
 RANGE = (5, 28)          # 24 of the demo's 36 frames (CI time), reach to release
 
 
+def rep_refine_threshold(rec):
+    rep = rec["d"]["report"] or {}
+    return (rep.get("refine") or {}).get("threshold")
+
+
 @pytest.mark.parametrize("version", ["5.2"])
 def test_retarget_panel_runs_cancels_and_bakes_in_a_real_window(version, chroot_zip, tmp_path):
     if version not in present:
@@ -54,6 +59,8 @@ def test_retarget_panel_runs_cancels_and_bakes_in_a_real_window(version, chroot_
 
     # d. the second run to the end: the baked action, Bezier keys on every channel, the report
     assert rec["d_op"] == ["RUNNING_MODAL"]
+    assert rec["d_settings"]["rounds"] < 1000 and rec["d_settings"]["acc_threshold"] > 1.0   # the panel's own
+    assert rep_refine_threshold(rec) == rec["d_settings"]["acc_threshold"]
     d = rec["d"]
     assert d["progress"]["result"] == "FINISHED", d
     assert {"pass 1 (root)", "pass 2 (all DOFs)"} <= set(d["labels"]), d["labels"]
