@@ -2,15 +2,17 @@
 """Everything that imports bpy, by feature: ``store`` (the data in the
 .blend and its only writer), ``bridge`` (Blender data <-> numpy), ``patches``
 and ``grasp`` (operators), ``ui`` (panels, tools, gizmos, overlays, keymap),
-``modal`` (the interactive tools' state machines)."""
+``modal`` (the interactive tools' state machines), ``cli`` (the
+``blender --command contact_edit`` command line)."""
 import bpy
 from bpy.app.handlers import persistent
 
-from . import grasp, patches, retarget, robots, sim, ui
+from . import cli, grasp, patches, retarget, robots, sim, ui
 from .bridge import surfaces
 from .store import props
 
-_modules = (props, *grasp.modules, *patches.modules, *ui.modules, *retarget.modules, *robots.modules, *sim.modules)
+_modules = (props, *grasp.modules, *patches.modules, *ui.modules, *retarget.modules, *robots.modules, *sim.modules,
+            cli)
 
 
 @persistent
