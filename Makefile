@@ -21,8 +21,9 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(PY) -m pytest -q -n 2 --dist loadgroup tests
 
+# BLENDER=/path/to/blender[:/other/blender]: the Blenders to test in (tests/blender/blenders.py)
 test-blender: $(STAMP)
-	$(PY) -m pytest -q tests/blender
+	BLENDER="$(BLENDER)" $(PY) -m pytest -q tests/blender
 
 build: $(STAMP)
 	$(PY) scripts/build_extension.py --pythons $(PYTHONS)

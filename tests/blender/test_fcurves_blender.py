@@ -4,7 +4,10 @@ Blender 4.3, the legacy ``Action.fcurves`` path (4.4+ and the bpy module use
 layered actions: tests/bpy_module/test_retarget_fcurves.py runs the same
 scenario, tests/blender/fcurves_in_blender.py, with these assertions).
 Skipped when the chroot is absent, like test_real_blender.py."""
-from test_real_blender import _background, _install, chroot_zip, present  # noqa: F401
+import pytest
+from test_real_blender import ALL, _background, _install, chroot_zip, present  # noqa: F401
+
+LEGACY = next((v for v in ALL if tuple(map(int, v.split('.'))) < (4, 4)), None)   # Action.fcurves
 
 
 def check_result(out, api):
@@ -34,7 +37,9 @@ def check_result(out, api):
 
 
 def test_bake_in_blender_43(chroot_zip, tmp_path):
-    root, env = _install("4.3", chroot_zip, tmp_path)
+    if LEGACY is None:
+        pytest.skip("needs a Blender before 4.4 (legacy Action.fcurves)")
+    root, env = _install(LEGACY, chroot_zip, tmp_path)
     out = _background(root, env, "fcurves_in_blender.py")
-    assert out["blender"].startswith("4.3")
+    assert out["blender"].startswith(LEGACY)
     check_result(out, "legacy")

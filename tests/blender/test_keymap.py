@@ -9,7 +9,7 @@ import ast
 
 import pytest
 
-from test_real_blender import ROOT, _background, _install, _run, chroot_zip, present  # noqa: F401
+from test_real_blender import ALL, ROOT, _background, _install, _run, chroot_zip, present  # noqa: F401
 
 KEYMAP_PY = ROOT / "operators" / "ui" / "keymap.py"
 
@@ -29,7 +29,7 @@ def _label(key, mods):
     return "+".join(names + [key])
 
 
-@pytest.mark.parametrize("version", ["4.3", "5.2"])
+@pytest.mark.parametrize("version", ALL)
 def test_addon_keys_do_not_collide_with_default_keymap(version, chroot_zip, tmp_path):
     root, env = _install(version, chroot_zip, tmp_path)
     out = _background(root, env, "keymap_in_blender.py")

@@ -9,7 +9,7 @@ test_real_blender.py.  Screenshots: out/screenshots/<version>/posed_*.png."""
 
 import pytest
 
-from test_real_blender import CHROOTS, chroot_zip, window_run  # noqa: F401
+from test_real_blender import OLDEST, chroot_zip, window_run  # noqa: F401
 
 TOL_MM = 0.5          # cursor hits vs stored points
 ON_SURFACE_MM = 0.1   # stored / drawn points vs the evaluated mesh
@@ -17,7 +17,7 @@ ON_SURFACE_MM = 0.1   # stored / drawn points vs the evaluated mesh
 
 # One Blender version per long window scenario (CI time): the posed loop runs
 # in 4.3, the artist tools on a rest hand in 5.2 (test_real_blender.py).
-@pytest.mark.parametrize("version", ["4.3"])
+@pytest.mark.parametrize("version", [OLDEST])
 def test_posed_loop_in_a_real_window(version, chroot_zip, tmp_path):
     rec = window_run(version, chroot_zip, tmp_path, "gui_posed.py", shots="posed_*.png",
                      state_name="posed_state.json", timeout=400)

@@ -7,9 +7,9 @@ state: out/screenshots/5.2/."""
 import numpy as np
 import pytest
 
-from test_real_blender import chroot_zip, present, window_run  # noqa: F401
+from test_real_blender import NEWEST, chroot_zip, present, window_run  # noqa: F401
 
-VERSION = "5.2"
+VERSION = NEWEST
 
 
 def _window(script, chroot_zip, tmp_path):

@@ -1,7 +1,9 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Tier (c): the real Blender 4.3 and 5.2 binaries in the chroots that
-../shared/tools/blender_root_setup.sh builds.  Skipped when a chroot is absent
-(run `sudo ../shared/tools/blender_root_setup.sh [--suite sid]` to create them)."""
+"""Tier (c): real Blender binaries (4.2+): the ones ``BLENDER`` names
+(``make test-blender BLENDER=/path/to/blender[:/other/blender]``), or a
+machine's Blender chroots (tests/blender/blenders.py).  Every test skips when
+there is no Blender; the window tests also skip without xvfb-run, xdotool and
+ImageMagick's import."""
 import json
 import os
 import pathlib
@@ -11,46 +13,47 @@ import sys
 import numpy as np
 import pytest
 
-ROOT = pathlib.Path(__file__).resolve().parents[2]
-RUN = ROOT.parent / "shared" / "tools" / "blender_run.sh"
-CHROOTS = {"4.3": ("/opt/blender-root", "313"), "5.2": ("/opt/blender-sid", "314")}
+from blenders import ALL, NEWEST, OLDEST, ROOT, present  # noqa: F401
 
-
-def _available(root):
-    return os.path.isfile(os.path.join(root, "usr/bin/blender")) and RUN.exists() and os.geteuid() == 0
-
-
-present = {k: v for k, v in CHROOTS.items() if _available(v[0])}
+CHROOTS = {v: (present[v].label if v in present else f"Blender {v}",) for v in ALL}   # skip messages
 
 
 @pytest.fixture(scope="session")
 def chroot_zip(tmp_path_factory):
-    """One linux zip with wheels for the Pythons of the chroots present."""
+    """One linux zip with wheels for the Pythons of the Blenders present."""
     if not present:
-        pytest.skip("no Blender chroot present")
+        pytest.skip("no real Blender: set BLENDER=/path/to/blender (see tests/blender/blenders.py)")
     out = tmp_path_factory.mktemp("dist_blender")
-    pys = sorted({v[1] for v in present.values()})
+    pys = sorted({b.python for b in present.values()})
     subprocess.run([sys.executable, str(ROOT / "scripts" / "build_extension.py"), "--pythons", *pys,
                     "--platforms", "linux-x64", "--out", str(out)], check=True)
     return next(out.glob("contact_edit-*-linux_x64.zip"))
 
 
-def _run(root, args, env, timeout=600):
-    cmd = ["bash", str(RUN), "--root", root, "--project", str(ROOT), "--", *args]
-    return subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=timeout)
+def _run(blender, args, env, timeout=600):
+    """Run ``args`` with ``blender`` (a blenders.Blender) as the PATH's blender."""
+    return blender.run(args, env, timeout=timeout)
 
 
 def _install(version, zip_path, tmp_path):
-    """Install + enable the zip in a fresh user config of that Blender: (root, env)."""
+    """Install + enable the zip in a fresh user config of that Blender: (blender, env)."""
     if version not in present:
-        pytest.skip(f"no Blender {version} chroot at {CHROOTS[version][0]}")
-    root = CHROOTS[version][0]
+        pytest.skip(f"no Blender {version} (set BLENDER=/path/to/blender)")
+    blender = present[version]
     env = dict(os.environ, BLENDER_USER_EXTENSIONS=str(tmp_path / "ext"),
                BLENDER_USER_CONFIG=str(tmp_path / "config"))
-    r = _run(root, ["blender", "--command", "extension", "install-file", "--enable", "-r", "user_default",
-                    str(zip_path)], env)
+    r = _run(blender, ["blender", "--command", "extension", "install-file", "--enable", "-r", "user_default",
+                       str(zip_path)], env)
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
-    return root, env
+    return blender, env
+
+
+def _window(version, zip_path, tmp_path):
+    """_install for a window test: skips without Xvfb and xdotool."""
+    blender, env = _install(version, zip_path, tmp_path)
+    if not blender.has_window_tools():
+        pytest.skip("window tests need xvfb-run, xdotool and ImageMagick's import on the PATH")
+    return blender, env
 
 
 def window_run(version, zip_path, tmp_path, script, shots="*.png", state_name=None, timeout=600):
@@ -59,7 +62,7 @@ def window_run(version, zip_path, tmp_path, script, shots="*.png", state_name=No
     ``shots`` and the state JSON (as ``state_name``) to out/screenshots/<version>/;
     assert the script reached its last step; return its records."""
     import shutil
-    root, env = _install(version, zip_path, tmp_path)
+    root, env = _window(version, zip_path, tmp_path)
     state, shot_dir = tmp_path / "state.json", tmp_path / "shots"
     shot_dir.mkdir()
     driver = ROOT / "tests" / "blender" / "gui_tools.sh"
@@ -85,7 +88,7 @@ def _background(root, env, script):
     return json.loads(lines[-1][7:])
 
 
-@pytest.mark.parametrize("version", sorted(CHROOTS))
+@pytest.mark.parametrize("version", ALL)
 def test_installed_extension_transfers_in_real_blender(version, chroot_zip, tmp_path):
     root, env = _install(version, chroot_zip, tmp_path)
     out = _background(root, env, "core_in_blender.py")
@@ -96,7 +99,7 @@ def test_installed_extension_transfers_in_real_blender(version, chroot_zip, tmp_
     assert out["roundtrip_max_err_h"] < 0.05
 
 
-@pytest.mark.parametrize("version", sorted(CHROOTS))
+@pytest.mark.parametrize("version", ALL)
 def test_grasp_solves_in_real_blender(version, chroot_zip, tmp_path):
     """The default scene built by assets/build.py inside Blender, the default
     contacts paired with the mug, and contact_edit.solve_grasp run as a batch
@@ -126,12 +129,12 @@ def test_grasp_solves_in_real_blender(version, chroot_zip, tmp_path):
     assert abs(lm["contact_distance"]["mean"] - wrist["contact_distance"]["mean"]) < 1e-4
 
 
-@pytest.mark.parametrize("version", sorted(CHROOTS))
+@pytest.mark.parametrize("version", ALL)
 def test_modal_solve_in_a_real_window(version, chroot_zip, tmp_path):
     """Under Xvfb: Solve Grasp invoked in a window updates the pose live,
     finishes with a report, and Esc (xdotool) cancels and restores the pose.
     Saves out/screenshots/solve_modal_<version>.png (docs/images has copies)."""
-    root, env = _install(version, chroot_zip, tmp_path)
+    root, env = _window(version, chroot_zip, tmp_path)
     state, shot = tmp_path / "state.json", tmp_path / "shot.png"
     script = ROOT / "tests" / "blender" / "gui_solve.sh"
     r = _run(root, [f'xvfb-run -a -s "-screen 0 1400x900x24" bash {script} {state} {shot}'], env, timeout=400)
@@ -150,7 +153,7 @@ def test_modal_solve_in_a_real_window(version, chroot_zip, tmp_path):
         shutil.copy(shot, ROOT / "out" / "screenshots" / f"solve_modal_{version}.png")
 
 
-@pytest.mark.parametrize("version", ["5.2"])   # the posed loop covers 4.3 (CI time)
+@pytest.mark.parametrize("version", [NEWEST])   # the posed loop covers the oldest (CI time)
 def test_artist_tools_in_a_real_window(version, chroot_zip, tmp_path):
     """Fig. 5.1 (a)-(d) driven with xdotool under Xvfb: paint a stroke with
     the Paint Contact tool, drag (Shift+Alt+D), rotate with the disk, bend
@@ -158,7 +161,7 @@ def test_artist_tools_in_a_real_window(version, chroot_zip, tmp_path):
     empty space (which must not end the tool), undo, redo;
     the stored data is checked after each step.  Screenshots go to
     out/screenshots/<version>/ (docs/images has copies)."""
-    root, env = _install(version, chroot_zip, tmp_path)
+    root, env = _window(version, chroot_zip, tmp_path)
     state, shots = tmp_path / "state.json", tmp_path / "shots"
     shots.mkdir()
     script = ROOT / "tests" / "blender" / "gui_tools.sh"

@@ -13,7 +13,7 @@ import sys
 
 import pytest
 
-from test_real_blender import CHROOTS, ROOT, chroot_zip, present, window_run  # noqa: F401
+from test_real_blender import CHROOTS, NEWEST, ROOT, chroot_zip, present, window_run  # noqa: F401
 
 RANGE = (5, 28)          # 24 of the demo's 36 frames (CI time), reach to release
 
@@ -23,7 +23,7 @@ def rep_refine_threshold(rec):
     return (rep.get("refine") or {}).get("threshold")
 
 
-@pytest.mark.parametrize("version", ["5.2"])
+@pytest.mark.parametrize("version", [NEWEST])
 def test_retarget_panel_runs_cancels_and_bakes_in_a_real_window(version, chroot_zip, tmp_path):
     if version not in present:
         pytest.skip(f"no Blender {version} chroot at {CHROOTS[version][0]}")
