@@ -154,6 +154,9 @@ def write_spline(action, arm_obj, chans, spline, frame_offset=0.0):
     return total, rounding
 
 
+BAKED_TAG = "contact_edit_retarget_bake"     # custom property on the actions bake_spline makes
+
+
 def bake_spline(arm_obj, rig, spline, frame_offset=0.0, action_name=None):
     """Bake ``spline`` (columns = ``rig.dofs``) to a new Action assigned to
     ``arm_obj``; spline frame t lands on scene frame ``t + frame_offset``.
@@ -161,7 +164,9 @@ def bake_spline(arm_obj, rig, spline, frame_offset=0.0, action_name=None):
     Returns a JSON-safe report: action, api ('layered' / 'legacy'),
     channels, keys (total) and keys_per_channel, frame_range (scene
     frames), mode_switches (bones switched from quaternion / axis-angle to
-    Euler), previous_action (kept with a fake user if nothing else uses it),
+    Euler), previous_action (kept with a fake user if nothing else uses it;
+    an earlier retarget bake that nothing else uses is replaced instead:
+    ``replaced_previous``),
     key_frame_rounding (frames, float32).  Refuses (before changing
     anything) a spline of other DOFs and bones missing from the armature."""
     import bpy
@@ -181,18 +186,30 @@ def bake_spline(arm_obj, rig, spline, frame_offset=0.0, action_name=None):
     switched = [sw for _, sw in plan]
     ad = arm_obj.animation_data or arm_obj.animation_data_create()
     previous = ad.action
-    if previous is not None and previous.users <= 1 and not previous.use_fake_user:
+    name = action_name or f"{arm_obj.name}_retarget"
+    # an earlier bake of ours that nothing else uses is replaced (re-baking
+    # does not pile up .001, .002 ...); any other animation is kept
+    replaced = previous is not None and previous.get(BAKED_TAG) and previous.users <= 1 \
+        and not previous.use_fake_user
+    if previous is not None and not replaced and previous.users <= 1 and not previous.use_fake_user:
         previous.use_fake_user = True          # keep the replaced animation in the .blend
-    previous = previous.name if previous is not None else None
-    action = bpy.data.actions.new(action_name or f"{arm_obj.name}_retarget")
+    prev_name = previous.name if previous is not None else None
+    action = bpy.data.actions.new(name)
+    action[BAKED_TAG] = True
     ad.action = action
+    if replaced:
+        bpy.data.actions.remove(previous)
+        if action.name != name and name not in bpy.data.actions:
+            action.name = name
+    previous = prev_name
     total, rounding = write_spline(action, arm_obj, chans, spline, frame_offset)
     keys_per = len(spline.breakpoints)
     lo, hi = spline.domain
     return {"action": action.name, "api": "layered" if layered() else "legacy", "channels": len(chans),
             "keys": total, "keys_per_channel": keys_per,
             "frame_range": [lo + frame_offset, hi + frame_offset], "frame_offset": frame_offset,
-            "mode_switches": switched, "previous_action": previous, "key_frame_rounding": rounding,
+            "mode_switches": switched, "previous_action": previous, "replaced_previous": bool(replaced),
+            "key_frame_rounding": rounding,
             "message": _message(action.name, len(chans), keys_per, switched)}
 
 

@@ -49,13 +49,24 @@ def test_bake_refuses_mismatched_input(tmp_path):
         fcurves.bake_spline(arm, rig, s)
     with pytest.raises(ContactEditError, match="armature"):
         fcurves.bake_spline(me, rig, s)
-    # a second bake makes a new action and names the one it replaced
+    # the artist's own animation is kept (fake user) when a bake replaces it
     s = sp.CubicSpline(sp.uniform_knots(50, 8), np.tile(rig.rest_theta, (8, 1)))
+    own = bpy.data.actions.new("Artist")
+    (arm.animation_data or arm.animation_data_create()).action = own
     first = fcurves.bake_spline(arm, rig, s, action_name="A")
-    second = fcurves.bake_spline(arm, rig, s, action_name="A")
-    assert second["previous_action"] == first["action"] == "A" and second["action"] != "A"
-    assert second["mode_switches"] == []
-    assert bpy.data.actions["A"].use_fake_user                 # the replaced bake is kept
+    assert first["previous_action"] == "Artist" and not first["replaced_previous"]
+    assert bpy.data.actions["Artist"].use_fake_user
+    # re-baking replaces our own earlier bake: no .001, .002 ... piling up
+    n = len(bpy.data.actions)
+    for _ in range(3):
+        again = fcurves.bake_spline(arm, rig, s, action_name="A")
+        assert again["previous_action"] == "A" and again["replaced_previous"] and again["action"] == "A"
+    assert len(bpy.data.actions) == n and arm.animation_data.action.name == "A"
+    assert again["mode_switches"] == []
+    # an earlier bake the artist protected (fake user) is kept
+    bpy.data.actions["A"].use_fake_user = True
+    kept = fcurves.bake_spline(arm, rig, s, action_name="A")
+    assert not kept["replaced_previous"] and kept["action"] != "A" and "A" in bpy.data.actions
     # a bone renamed since the rig was read: refused before any mode switch
     arm.pose.bones["b2"].rotation_mode = "QUATERNION"
     arm.data.bones["b3"].name = "tip"
