@@ -50,16 +50,17 @@ class Command:
     arguments: Callable = lambda parser: None
     writes: bool = False        # True: the sub-command changes the scene (so --save means something)
     description: str = ""
+    opens_file: bool = True     # False: run() opens (and, with --save, saves) FILE itself (check: a directory)
 
 
 COMMANDS: dict = {}
 
 
-def command(name, help, arguments=None, writes=False, description=""):
+def command(name, help, arguments=None, writes=False, description="", opens_file=True):
     """Decorator registering ``run(args) -> Outcome | dict`` as sub-command ``name``."""
     def deco(run):
         COMMANDS[name] = Command(name, help, run, arguments or (lambda p: None), writes,
-                                 description or (run.__doc__ or help))
+                                 description or (run.__doc__ or help), opens_file)
         return run
     return deco
 
@@ -149,13 +150,16 @@ def main(argv=None):
             raise UsageError(f"a sub-command is needed: one of {', '.join(sorted(COMMANDS))} "
                              f"(see '{PROG} --help')")
         cmd = COMMANDS[args.command]
-        if args.file is not None:
+        if args.file is not None and cmd.opens_file:
             session.open_blend(args.file)
+        if (cmd.opens_file and getattr(args, "save", False) and not getattr(args, "save_as", None)
+                and not session.current_file()):      # refused before any work is done
+            raise UsageError("--save: the scene was never saved; give --save-as FILE.blend")
         outcome = cmd.run(args)
         if isinstance(outcome, dict):
             outcome = Outcome(outcome)
-        saved = None
-        if getattr(args, "save", False) or getattr(args, "save_as", None):
+        saved = None if cmd.opens_file else outcome.result.get("saved")
+        if cmd.opens_file and (getattr(args, "save", False) or getattr(args, "save_as", None)):
             if outcome.code != EXIT["ok"] or not outcome.saved:
                 raise UsageError("not saved: the run did not succeed")
             saved = session.save_blend(args.save_as if args.save_as else None)

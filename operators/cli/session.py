@@ -20,7 +20,10 @@ def open_blend(path):
         raise UsageError(f"{path}: not a .blend file")
     if not p.is_file():
         raise UsageError(f"{path}: no such file")
-    bpy.ops.wm.open_mainfile(filepath=str(p.resolve()), load_ui=False)
+    try:
+        bpy.ops.wm.open_mainfile(filepath=str(p.resolve()), load_ui=False)
+    except RuntimeError as e:             # e.g. a file from a newer Blender
+        raise UsageError(f"{path}: cannot be opened: {_blender_message(e)}") from None
 
 
 def current_file():
@@ -49,21 +52,51 @@ def find_object(name, kind=None, what="object"):
         names = ", ".join(sorted(o.name for o in bpy.data.objects if kind is None or o.type == kind)[:12])
         raise UsageError(f"no {what} called {name!r} in the file (there are: {names or 'none'})")
     if kind is not None and ob.type != kind:
-        raise UsageError(f"{name!r} is a {ob.type.lower()}, not a {kind.lower()} ({what})")
+        a = lambda w: ("an " if w[0] in "aeiou" else "a ") + w      # noqa: E731
+        raise UsageError(f"{name!r} is {a(ob.type.lower())}, not {a(kind.lower())} ({what})")
     return ob
 
 
+def flag(name):
+    """The command-line flag of an operator property: ``max_iter`` -> ``--max-iter``."""
+    return "--" + name.replace("_", "-")
+
+
+def check_props(idname, props):
+    """Check ``props`` against the RNA properties of
+    ``bpy.ops.contact_edit.<idname>`` before it runs: known names, numbers
+    inside the property's hard range, enum values among its items.  Blender
+    would clamp an out-of-range number silently; here it is a
+    :class:`UsageError` naming the flag (``--max-iter 0: the minimum is 1``)."""
+    rna = getattr(bpy.ops.contact_edit, idname).get_rna_type().properties
+    for name, value in props.items():
+        p = rna.get(name)
+        if p is None:
+            raise UsageError(f"{flag(name)}: {idname} has no such setting")
+        if p.type in ("INT", "FLOAT") and getattr(p, "array_length", 0) == 0:
+            lo, hi = p.hard_min, p.hard_max
+            rel = 1e-6 if p.type == "FLOAT" else 0.0        # float32 storage of the bounds
+            if not (value == value) or value < lo - rel * abs(lo) or value > hi + rel * abs(hi):
+                raise UsageError(f"{flag(name)} {value}: must be between {lo:g} and {hi:g}")
+        elif p.type == "ENUM":
+            items = [i.identifier for i in p.enum_items]
+            if value not in items:
+                raise UsageError(f"{flag(name)} {value}: must be one of {', '.join(items)}")
+
+
 def run_operator(idname, **props):
-    """Run ``bpy.ops.contact_edit.<idname>`` with ``props`` (EXEC) and a
-    temporary ``report_path``; returns its JSON report.  An operator error
-    becomes a :class:`ContactEditError` carrying Blender's message."""
+    """Run ``bpy.ops.contact_edit.<idname>`` with ``props`` (EXEC) and, when
+    the operator has one, a temporary ``report_path``; returns its JSON report
+    (``{}`` for operators without a report).  An operator error becomes a
+    :class:`ContactEditError` carrying Blender's message."""
     op = getattr(bpy.ops.contact_edit, idname)
+    has_report = "report_path" in op.get_rna_type().properties.keys()
     fd, tmp = tempfile.mkstemp(prefix=f"ce_{idname}_", suffix=".json")
     os.close(fd)
     os.unlink(tmp)
     try:
         try:
-            res = op("EXEC_DEFAULT", report_path=tmp, **props)
+            res = op("EXEC_DEFAULT", **(dict(report_path=tmp) if has_report else {}), **props)
         except RuntimeError as e:
             raise ContactEditError(_blender_message(e)) from None
         except TypeError as e:               # an unknown or badly typed property
