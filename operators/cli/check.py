@@ -24,6 +24,7 @@ import bpy
 import numpy as np
 
 from ...contact_edit.errors import ContactEditError
+from ...solvers.defaults import CheckTolerances as Tolerances  # the one table of defaults
 from ..grasp import solve as gs
 from ..grasp.settings import settings as grasp_settings
 from ..reporting import roll_back, snapshot
@@ -34,23 +35,6 @@ from . import session
 SOLVE_FIELDS = ("method", "max_iter", "weight_distance", "weight_normal", "weight_prior", "length_unit")
 ZERO = {"location": (0.0, 0.0, 0.0), "rotation_euler": (0.0, 0.0, 0.0),
         "rotation_quaternion": (1.0, 0.0, 0.0, 0.0), "rotation_axis_angle": (0.0, 0.0, 1.0, 0.0)}
-
-
-@dataclass(frozen=True)
-class Tolerances:
-    """Allowed change per metric: ``pose`` rad, ``location`` armature units,
-    ``distance`` / ``penetration`` scene units (metres in a default scene),
-    ``quality`` Ferrari-Canny (unitless).  The defaults absorb the float
-    noise between platforms and Blender versions, not a changed rig."""
-    pose: float = 0.01
-    location: float = 1e-4
-    distance: float = 1e-4
-    penetration: float = 2e-4
-    quality: float = 5e-3
-
-    def merged(self, values):
-        """These tolerances with ``values`` (name -> float or None) over them."""
-        return replace(self, **{k: float(v) for k, v in values.items() if v is not None})
 
 
 @dataclass
