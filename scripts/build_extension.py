@@ -23,7 +23,7 @@ PLATFORM_TAGS = {
     "macos-arm64": ["macosx_11_0_arm64", "macosx_12_0_arm64", "macosx_13_0_arm64",
                     "macosx_14_0_arm64", "macosx_10_15_universal2", "macosx_11_0_universal2"],
 }
-EXCLUDE = {".git", ".venv", ".ci", "dist", "build", "out", "tests", "bench", "docs", "scripts",
+EXCLUDE = {".git", ".venv", ".ci", "dist", "build", "out", "tests", "bench", "docs", "scripts", "batch",
            ".cache", "__pycache__", ".pytest_cache", "Makefile"}
 
 
