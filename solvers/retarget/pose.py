@@ -29,7 +29,7 @@ with the problem's vertex samples near the table at the seed, and target
 vertices found below the table after a solve join it for a warm re-solve
 (up to ``TABLE_ROUNDS``).  Units: see ``problem``.
 
-``method='authors'``: the thesis authors' setup as coded (DESIGN.md §8):
+``method='authors'``: the thesis authors' setup as in their code:
 unsquared distances (cm), an L1 prior (weight 50 per radian) on the
 non-root DOFs, unit weights, NLopt LD_MMA with forward differences (step
 1e-3 in theta units), 100 evaluations, xtol 1e-4, no bounds, all pairs.

@@ -31,7 +31,7 @@ grasp solver):
   surface (the gap along n_o keeps its full weight).
 
 The thesis authors use weights 1 and prior 50 on *unsquared* distances (cm)
-and an L1 prior (DESIGN.md §8); our defaults are chosen for the squared
+and an L1 prior (in their published code); our defaults are chosen for the squared
 form: markers 1, contacts 1, normals 1 (as theirs: with hundreds of pairs
 the contacts dominate on contact frames; on a target of other proportions,
 where the source's markers disagree with the contacts, lower ``marker`` or

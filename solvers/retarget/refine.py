@@ -9,7 +9,7 @@ those seeds (frames independent: one ``resolve`` call per round), and
 repeats until no sample violates or the round limit is reached.  Samples that
 still violate are flagged ``invalid`` so the spline fit excludes them.
 
-Acceleration, in the authors' units (``../shared/DESIGN.md`` §8):
+Acceleration, in the thesis authors' units (as their code measures it):
 ``|theta[t+1] - 2 theta[t] + theta[t-1]| * fps``, in deg/s for rotation DOFs
 and in ``length_unit``/s for location DOFs (cm/s with the default 0.01 m in
 a metre scene).  Note it is fps times the second difference, not fps²:

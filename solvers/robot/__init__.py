@@ -4,7 +4,7 @@
 :func:`load_robot` parses the file with ``mujoco.MjSpec`` (MJCF as is; a
 URDF gets the ``<mujoco><compiler balanceinertia="true"
 discardvisual="false" strippath="false"/></mujoco>`` extension element
-that real URDF hands need, DESIGN.md section 5), compiles it and reads the
+that real URDF hands need), compiles it and reads the
 compiled ``MjModel`` at ``qpos0``: bodies (parent, world frame), joints
 (hinge/slide anchor and axis in world, range), the link meshes (world
 (V, F) per body: every mesh geom, visual and collision, flagged, plus

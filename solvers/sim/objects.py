@@ -29,7 +29,7 @@ class SimSettings:
     The defaults are tuned with the hold test (``hold.py``, docs/sim.md):
     one setting under which the default grasps of all six default objects
     (mug, box, sphere, cylinder, rock, scissors) hold through the lift and
-    the six disturbances.  DESIGN.md: elliptic cones with condim 4 held
+    the six disturbances.  Measured: elliptic cones with condim 4 held
     grasps that pyramidal cones dropped; impratio 10 and three noslip
     iterations keep the light, few-contact grasps (scissors 8 g, rock)
     from creeping out of the soft friction cones (the first guesses, kp 2,
