@@ -36,6 +36,7 @@ bench: $(STAMP)
 	$(PY) bench/sim.py --write docs/benchmarks.md
 	$(PY) bench/retarget.py --write docs/benchmarks.md
 	$(PY) bench/batch.py --write docs/benchmarks.md
+	$(PY) bench/animation.py --write docs/benchmarks.md
 
 pictures: $(STAMP)
 	$(PY) scripts/render_models.py

@@ -146,11 +146,13 @@ def replace_points(obj, item, patch, keep):
 
 def remove(obj, index):
     """Delete a patch; its partner loses the pairing."""
+    from ..animation import remap as animation_remap
     data = obj.contact_edit
     item = data.patches[index]
     unpair(obj, item)
     uid = item.uid
     data.patches.remove(index)
+    animation_remap.on_remove(obj, index, len(data.patches) + 1)   # its keys go, later ones shift down
     for g in list(data.groups):
         g.members = ",".join(str(u) for u in group_members(g) if u != uid)
     for gi in reversed(range(len(data.groups))):

@@ -45,6 +45,28 @@ class ContactEditPatch(bpy.types.PropertyGroup):
     visible: BoolProperty(name="Visible", default=True)
     paired_object: PointerProperty(name="Paired With", type=bpy.types.Object)
     paired_uid: IntProperty(default=-1)
+    # keyable channels (thesis 5.4.4), applied to the stored base state above at each frame by
+    # operators/animation (contact_edit.keyframes.evaluate); the base itself never changes
+    anim_offset: FloatVectorProperty(name="Offset", size=2, subtype="XYZ", unit="LENGTH",
+                                     default=(0.0, 0.0), options={"ANIMATABLE"},
+                                     description="Move the patch over the surface: (u, v) along the start "
+                                                 "point's direction and to its left (scene units)")
+    anim_rotation: FloatProperty(name="Rotation", subtype="ANGLE", default=0.0, options={"ANIMATABLE"},
+                                 description="Rotate the patch about its start point (CCW about the normal)")
+    anim_bend: FloatVectorProperty(name="Bend", size=32, subtype="NONE", unit="ROTATION", default=(0.0,) * 32,
+                                   options={"ANIMATABLE"},
+                                   description="Bend angle at each intermediate axis point (index k-1 = "
+                                               "axis point k)")
+    anim_radial_scale: FloatProperty(name="Radial Scale", default=1.0, min=0.01, max=100.0,
+                                     soft_min=0.1, soft_max=10.0, options={"ANIMATABLE"},
+                                     description="Scale the patch's width (every point's distance to the axis)")
+    anim_axial_scale: FloatProperty(name="Axial Scale", default=1.0, min=0.01, max=100.0,
+                                    soft_min=0.1, soft_max=10.0, options={"ANIMATABLE"},
+                                    description="Scale the patch's length (every axis segment)")
+    anim_weight: FloatProperty(name="Weight", default=1.0, min=0.0, max=1.0, subtype="FACTOR",
+                               options={"ANIMATABLE"},
+                               description="Activity of the contact: 0 = released (the solver leaves "
+                                           "its pairs out), 1 = full weight")
 
 
 class ContactEditGroup(bpy.types.PropertyGroup):

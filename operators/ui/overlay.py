@@ -7,6 +7,7 @@ background mode (``gpu`` raises there)."""
 import bpy
 import numpy as np
 
+from ..animation.channels import drawn
 from ..store import patches
 
 PAINT_TOOL = "contact_edit.paint_tool"
@@ -88,12 +89,13 @@ def overlay_geometry(context):
             if not item.visible or not len(item.points):
                 continue
             col = (*item.color, 1.0)
-            P = S.world(*patches.surface_points(obj, item))
+            d = drawn(obj, item)                 # an animated patch: its state at this frame
+            P = S.world(*(d[:2] if d else patches.surface_points(obj, item)))
             out.append(("points", P, col))
             flagged = patches.missed(item)
             if flagged.any():
                 out.append(("missed", P[flagged], MISSED_COLOR))
-            A = S.world(*axis_surface_points(obj, item))
+            A = S.world(*(d[2:] if d else axis_surface_points(obj, item)))
             if len(A):
                 active = i == data.active_index and obj == context.active_object
                 out.append(("strip", A, (1, 1, 1, 1) if active else (*item.color, 0.8)))
@@ -104,7 +106,8 @@ def overlay_geometry(context):
                 if oit is not None and len(oit.points):
                     pi = patches.pair_indices(item)
                     ok = np.flatnonzero(pi >= 0)[::max(1, len(pi) // 60)]
-                    Q = surf(other).world(*patches.surface_points(other, oit))
+                    od = drawn(other, oit)
+                    Q = surf(other).world(*(od[:2] if od else patches.surface_points(other, oit)))
                     if len(ok) and pi[ok].max() < len(Q):
                         seg = np.empty((2 * len(ok), 3))
                         seg[0::2], seg[1::2] = P[ok], Q[pi[ok]]
