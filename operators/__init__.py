@@ -7,12 +7,12 @@ and ``grasp`` (operators), ``ui`` (panels, tools, gizmos, overlays, keymap),
 import bpy
 from bpy.app.handlers import persistent
 
-from . import animation, cli, grasp, io, patches, retarget, robots, sim, ui
+from . import animation, cli, design, grasp, io, patches, retarget, robots, sim, ui
 from .bridge import surfaces
 from .store import props
 
 _modules = (props, *grasp.modules, *patches.modules, *ui.modules, *retarget.modules, *robots.modules, *sim.modules,
-            *io.modules, *animation.modules, cli)
+            *io.modules, *animation.modules, *design.modules, cli)
 
 
 @persistent
