@@ -21,7 +21,6 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ...contact_edit.errors import ContactEditError
-from ...solvers import grasp
 from .. import bridge
 from ..grasp import solve as gs
 from ..grasp.settings import settings
@@ -158,17 +157,11 @@ def frame_contacts(plan):
 
 
 def request(plan, contacts, start, prior):
-    """The SolveRequest of one frame, built as Solve Grasp builds its own
-    (operators/grasp/solve.py ``prepare``): weights lambda_d w_i, lambda_n
-    w_i, the default per-DOF prior weights; ``start`` theta0, ``prior`` theta_P."""
-    opt = plan.options
-    w = contacts.weights
-    return grasp.SolveRequest(
-        rig=plan.rig, hand_faces=contacts.hand_faces, hand_bary=contacts.hand_bary,
-        target_xyz=contacts.target_xyz, target_normals=contacts.target_normals, theta0=start, prior=prior,
-        locked=plan.locked, method=opt["method"], max_iter=opt["max_iter"], length_unit=opt["length_unit"],
-        weights={"distance": opt["weight_distance"] * w, "normal": opt["weight_normal"] * w,
-                 "prior": grasp.default_prior_weights(plan.rig, opt["weight_prior"])})
+    """The SolveRequest of one frame, built by Solve Grasp's own
+    ``build_request`` (operators/grasp/solve.py); ``start`` theta0, ``prior`` theta_P."""
+    return gs.build_request(plan.rig, (contacts.hand_faces, contacts.hand_bary, contacts.target_xyz,
+                                       contacts.target_normals, contacts.weights),
+                            start, prior, plan.locked, plan.options)
 
 
 def solve_frame(plan, contacts, prior, start=None, iterations=0):
@@ -191,13 +184,7 @@ def solve_frame(plan, contacts, prior, start=None, iterations=0):
 def first_prior(plan, opt, current):
     """theta_P of the first frame: the Grasp panel's prior (AUTO / REST /
     CURRENT, as Solve Grasp) -> (theta, label)."""
-    rig = plan.rig
-    if opt["prior"] == "REST":
-        return rig.rest_theta.copy(), "rest"
-    if opt["prior"] == "CURRENT":
-        return current.copy(), "current pose"
-    last = plan.arm.get(gs.LAST)
-    return grasp.choose_prior(rig.rest_theta, current, None if last is None else np.array(last, float))
+    return gs.choose_prior(plan.arm, plan.rig, opt["prior"], current)
 
 
 def frames_of(start, end, step, mode, keyed):
@@ -239,7 +226,7 @@ def plan_of(context, op):
     start = op.frame_start if op.properties.is_property_set("frame_start") else sc.frame_start
     end = op.frame_end if op.properties.is_property_set("frame_end") else sc.frame_end
     frames = frames_of(int(start), int(end), int(op.frame_step), op.mode, keyed)
-    locked = gs._dof_set(rig, op.locked_bones)
+    locked = gs.locked_mask(rig, op.locked_bones)
     return RangePlan(arm, hand_obj, target, rig, links, frames, opt, locked, bool(op.warm_start), op.mode,
                      int(getattr(op, "warm_iterations", 0)))
 

@@ -120,28 +120,52 @@ def prepare(context, op):
     obj, pairs = patches.contact_pairs(hand_obj)      # the paired patches on the skin
     hf, hb, q, m, w = gather(pairs, bridge.surface_mesh(obj))
     current = bridge.get_pose(arm, rig)
+    prior, which = choose_prior(arm, rig, opt["prior"], current)
+    locked = locked_mask(rig, op.locked_bones, op.only_bones)
+    request = build_request(rig, (hf, hb, q, m, w), current, prior, locked, opt)
+    return PreparedSolve(arm, rig, request, current, which, obj, opt)
+
+
+def choose_prior(arm, rig, kind, current):
+    """theta_P for the Grasp panel's prior ``kind`` (AUTO / REST / CURRENT)
+    -> (theta, label): AUTO is the rest pose on the first solve, then the last
+    solution or the artist's edit of it."""
+    from ...solvers import grasp
+    if kind == "REST":
+        return rig.rest_theta.copy(), "rest"
+    if kind == "CURRENT":
+        return current.copy(), "current pose"
     last = arm.get(LAST)
-    if opt["prior"] == "REST":
-        prior, which = rig.rest_theta.copy(), "rest"
-    elif opt["prior"] == "CURRENT":
-        prior, which = current.copy(), "current pose"
-    else:
-        prior, which = grasp.choose_prior(rig.rest_theta, current,
-                                          None if last is None else np.array(last, float))
-    locked = _dof_set(rig, op.locked_bones)
-    if op.only_bones:
-        keep = _dof_set(rig, op.only_bones)
+    return grasp.choose_prior(rig.rest_theta, current, None if last is None else np.array(last, float))
+
+
+def locked_mask(rig, locked_bones="", only_bones=""):
+    """The locked DOFs (bool (D,) or None) from the operator's Locked Bones and
+    Only Bones fields (comma-separated bone names)."""
+    locked = _dof_set(rig, locked_bones)
+    if only_bones:
+        keep = _dof_set(rig, only_bones)
         mask = np.ones(rig.n_dofs, bool)
         mask[keep] = False
         if locked is not None:
             mask[locked] = True
         locked = mask
-    request = grasp.SolveRequest(
-        rig=rig, hand_faces=hf, hand_bary=hb, target_xyz=q, target_normals=m, theta0=current, prior=prior,
+    return locked
+
+
+def build_request(rig, contacts, theta0, prior, locked, opt):
+    """The solver request of Eq. 5.1: ``contacts`` = (hand faces, hand bary,
+    target points, target normals, per-pair weights w_i) as
+    ``contact_edit.pairing.gather`` returns them; weights lambda_d w_i,
+    lambda_n w_i and the default per-DOF prior weights (lambda_p); ``opt``
+    the solver fields (method, max_iter, weights, length_unit)."""
+    from ...solvers import grasp
+    hf, hb, q, m, w = contacts
+    return grasp.SolveRequest(
+        rig=rig, hand_faces=hf, hand_bary=hb, target_xyz=q, target_normals=m, theta0=theta0, prior=prior,
         locked=locked, method=opt["method"], max_iter=opt["max_iter"], length_unit=opt["length_unit"],
         weights={"distance": opt["weight_distance"] * w, "normal": opt["weight_normal"] * w,
                  "prior": grasp.default_prior_weights(rig, opt["weight_prior"])})
-    return PreparedSolve(arm, rig, request, current, which, obj, opt)
 
 
 def finish(context, prep, result, report_path=""):
