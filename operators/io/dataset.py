@@ -266,7 +266,8 @@ def import_dataset(ds, spec="", replace=True, apply_poses=False):
         ob = meshes[rec.object][0]
         item = patches.add_patch(ob, core, rec.name, color=rec.color, points=pts)
         item.visible = rec.visible
-        new[(rec.object, rec.uid)] = (ob, item, rec)
+        new[(rec.object, rec.uid)] = (ob, item.uid, rec)
+    new = {k: (ob, patches.find(ob, u)[1], rec) for k, (ob, u, rec) in new.items()}   # adding moved earlier items
     linked = 0
     for (oname, uid), (ob, item, rec) in new.items():
         partner = new.get((rec.paired_object, rec.paired_uid))
