@@ -184,9 +184,13 @@ def store_transfer(src, items, tgt, moved):
     """Store transferred patches (``moved``, one per source item, each with
     its ``pairing``) on ``tgt``, paired with their source items; a group
     transfers as a group.  Returns the new items."""
-    new = []
+    # Python references to collection items go stale when the collection
+    # grows (Blender may move its items): keep uids and look items up again
+    src_uids = [it.uid for it in items]
+    new_uids = []
     points = [m.reconstruct() for m in moved]
-    for it, m, pts in zip(items, moved, points):
+    for su, m, pts in zip(src_uids, moved, points):
+        it = find(src, su)[1]
         if it.paired_object is not None:
             unpair(src, it)
         ok = np.asarray(m.pairing[0], np.int64)
@@ -194,12 +198,13 @@ def store_transfer(src, items, tgt, moved):
         mine[ok] = ok
         theirs = np.full(len(it.points), -1, np.int64)
         theirs[ok] = ok
-        t = add_patch(tgt, m, it.name, pairs=mine, points=pts)
-        _link(src, it, theirs, tgt, t, mine)
-        new.append(t)
-    if len(new) > 1:
-        add_group(tgt, [t.uid for t in new])
-    return new
+        name = it.name
+        t_uid = add_patch(tgt, m, name, pairs=mine, points=pts).uid
+        _link(src, find(src, su)[1], theirs, tgt, find(tgt, t_uid)[1], mine)
+        new_uids.append(t_uid)
+    if len(new_uids) > 1:
+        add_group(tgt, new_uids)
+    return [find(tgt, u)[1] for u in new_uids]
 
 
 def store_pairs(hand_obj, obj, pairs, replace=False):

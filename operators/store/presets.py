@@ -120,9 +120,9 @@ def apply(obj, data, core):
         raise ContactEditError(f"Preset '{data.get('name', '?')}': {len(core)} patches built for "
                                f"{len(data['patches'])} saved")
     points = [p.reconstruct() for p in core]
-    items = []
+    uids = []                   # items are looked up again at the end: the collection grows meanwhile
     for d, p, pts in zip(data["patches"], core, points):
         color = d.get("color")
-        items.append(patches.add_patch(obj, p, d.get("name", "Patch"), points=pts,
-                                       color=color if isinstance(color, list) and len(color) == 3 else None))
-    return items
+        uids.append(patches.add_patch(obj, p, d.get("name", "Patch"), points=pts,
+                                      color=color if isinstance(color, list) and len(color) == 3 else None).uid)
+    return [patches.find(obj, u)[1] for u in uids]

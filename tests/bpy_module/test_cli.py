@@ -267,3 +267,35 @@ def test_solver_settings_precedence(tmp_path):
     p = resolved("--use-panel", "--settings", tmp_path / "s.json", "--weight-prior", 4)
     assert (p["method"], p["max_iter"], p["weight_prior"], p["insert_keyframe"]) == ("LM", 120, 4.0, True)
     assert resolved("--settings", tmp_path / "s.json", "--only-bones", "wrist")["only_bones"] == "wrist"
+
+
+def test_a_group_of_many_patches_transfers_with_its_members_and_pairs(tmp_path):
+    """Ten pads grouped and transferred at once (the target's collection grows
+    while items are added, which moves earlier items in memory): the group on
+    the target lists exactly the new patches, each paired with its source."""
+    from assets.contacts import default_patches
+    from contact_edit_ext.contact_edit import AEPatch
+    bpy.ops.wm.open_mainfile(filepath=str(SCENE))
+    hand, mug = bpy.data.objects["CE_Hand"], bpy.data.objects["CE_Mug"]
+    hmesh = patches.surface(hand)
+    pads = default_patches(hmesh, density=0.3)
+    for name, (f, b, axis) in pads.items():
+        patches.add_patch(hand, AEPatch.from_points(hmesh, f, b, axis=axis, name=name), name)
+    assert len(hand.contact_edit.patches) >= 10
+    path = tmp_path / "pads.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(path))
+    loc = np.array(mug.location)
+    out = tmp_path / "moved.blend"
+    assert cli("transfer", path, "--source", "CE_Hand", "--target", "CE_Mug", "--patches", "all",
+               "--start", *(loc + [-0.042, 0, 0.05]), "--toward", *(loc + [-0.042, 0.01, 0.05]),
+               "--save-as", out) == 0
+    bpy.ops.wm.open_mainfile(filepath=str(out))
+    hand, mug = bpy.data.objects["CE_Hand"], bpy.data.objects["CE_Mug"]
+    new = list(mug.contact_edit.patches)
+    assert len(new) == len(hand.contact_edit.patches) == len(pads)
+    (group,) = mug.contact_edit.groups
+    assert sorted(int(u) for u in group.members.split(",")) == sorted(it.uid for it in new)
+    for it in new:
+        _, src = patches.find(hand, it.paired_uid)
+        assert src is not None and src.name == it.name and src.paired_uid == it.uid
+        assert it.paired_object == hand and src.paired_object == mug
