@@ -162,13 +162,25 @@ class Axis:
         return {
             "start_face": int(self.start_face),
             "start_bary": [float(x) for x in self.start_bary],
-            "start_angle": float(tangent.face_angle(self.mesh, [self.start_face], self.start_dir[None])[0]),
+            "start_angle": self._start_angle(),
             "lengths": [float(x) for x in self.lengths],
             "turning": [float(x) for x in self.turning],
         }
 
+    def _start_angle(self):
+        """a_1's direction as an angle in its face's frame; the angle an axis
+        was read with while its start is unchanged (angle -> direction ->
+        angle can drift by an ulp, and a stored axis must write back bit-exact)."""
+        read = self.__dict__.get("_read_start")
+        if read is not None and read[0] == self.start_face and np.array_equal(read[1], self.start_dir):
+            return read[2]
+        return float(tangent.face_angle(self.mesh, [self.start_face], self.start_dir[None])[0])
+
     @classmethod
     def from_dict(cls, d, mesh):
         f = int(d["start_face"])
-        direction = tangent.face_direction(mesh, [f], [float(d["start_angle"])])[0]
-        return cls(mesh, f, d["start_bary"], direction, d["lengths"], d["turning"])
+        angle = float(d["start_angle"])
+        direction = tangent.face_direction(mesh, [f], [angle])[0]
+        ax = cls(mesh, f, d["start_bary"], direction, d["lengths"], d["turning"])
+        ax._read_start = (ax.start_face, ax.start_dir.copy(), angle)
+        return ax

@@ -264,7 +264,7 @@ def import_dataset(ds, spec="", replace=True, apply_poses=False):
     new = {}
     for rec, core, pts in staged:
         ob = meshes[rec.object][0]
-        item = patches.add_patch(ob, core, rec.name, color=rec.color, points=pts)
+        item = patches.add_patch(ob, core, rec.name, color=rec.color, points=pts, positions=rec.positions)
         item.visible = rec.visible
         new[(rec.object, rec.uid)] = (ob, item.uid, rec)
     new = {k: (ob, patches.find(ob, u)[1], rec) for k, (ob, u, rec) in new.items()}   # adding moved earlier items

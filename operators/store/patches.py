@@ -43,14 +43,16 @@ def _flags_of(patch, n, item):
     return m, e.astype(np.float32)
 
 
-def write(obj, item, patch, pairs=None, points=None):
+def write(obj, item, patch, pairs=None, points=None, positions=None):
     """Store ``patch`` (an AEPatch on ``obj``'s rest mesh) into ``item`` with
     its reconstructed surface ``points`` (computed here unless given: callers
     writing several patches reconstruct them all first, so a failure writes
     nothing); ``pairs``: paired point index per point (-1 none; default none).
-    The patch's per-point flags (``missed``, ``pack_error``) are stored too."""
+    The patch's per-point flags (``missed``, ``pack_error``) are stored too.
+    ``positions`` (n, 3): the rest positions to store as they are (a dataset
+    import writes back exactly what was exported) instead of computing them."""
     f, b = patch.reconstruct() if points is None else points
-    P = patch.mesh.positions(f, b)
+    P = patch.mesh.positions(f, b) if positions is None else np.asarray(positions, float).reshape(-1, 3)
     n = patch.count
     pr = np.full(n, -1, np.int32) if pairs is None else np.asarray(pairs, np.int32)
     if len(pr) != n:
@@ -90,10 +92,10 @@ def new_item(obj, name):
     return item
 
 
-def add_patch(obj, patch, name=None, color=None, pairs=None, points=None):
+def add_patch(obj, patch, name=None, color=None, pairs=None, points=None, positions=None):
     """A new stored patch holding ``patch``; returns the item."""
     item = new_item(obj, name or patch.name)
-    write(obj, item, patch, pairs, points)
+    write(obj, item, patch, pairs, points, positions)
     if color is not None:
         item.color = tuple(color)
     return item

@@ -63,7 +63,8 @@ def _patch_vertices(obj, item):
 def _state(obj):
     return [(it.name, it.axis_json, patches._get(it, "r", np.float32).tobytes(),
              patches._get(it, "theta", np.float32).tobytes(), patches._get(it, "face", np.int32).tobytes(),
-             patches._get(it, "bary", np.float32, 3).tobytes(), patches.pair_indices(it).tobytes(),
+             patches._get(it, "bary", np.float32, 3).tobytes(), patches._get(it, "co", np.float32, 3).tobytes(),
+             patches.pair_indices(it).tobytes(),
              patches._get(it, "missed", bool).tobytes(), tuple(it.color),
              it.paired_object.name if it.paired_object else "") for it in obj.contact_edit.patches]
 
@@ -221,9 +222,7 @@ def test_export_clear_import_round_trip(paired, tmp_path):
         after = {o.name: _state(o) for o in (hand, mug)}
         for name in before:
             for a, b in zip(before[name], after[name]):
-                assert a[0] == b[0] and a[2:] == b[2:]                     # bit-identical parameters
-                ja, jb = json.loads(a[1]), json.loads(b[1])                # the axis angle: ~1 ulp
-                assert ja.pop("start_angle") == pytest.approx(jb.pop("start_angle"), abs=1e-12) and ja == jb
+                assert a == b                                              # bit-identical, the axis too
         assert len(hand.contact_edit.groups) == 1
     again = tmp_path / "again"
     assert ops.export_dataset(filepath=str(again), format="NPZ", poses=False) == {"FINISHED"}
@@ -231,7 +230,7 @@ def test_export_clear_import_round_trip(paired, tmp_path):
     for p, q in zip(ds.patches, ds2.patches):
         assert dsm.same(p.params["points"], q.params["points"]) and dsm.same(p.pairs, q.pairs)
         assert np.array_equal(p.faces, q.faces) and np.array_equal(p.bary, q.bary)
-        assert np.abs(p.positions - q.positions).max() < 1e-7                # recomputed in float32
+        assert np.array_equal(p.positions, q.positions)                       # stored as exported
 
 
 def test_import_refuses_other_meshes(paired, tmp_path):
