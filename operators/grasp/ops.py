@@ -75,6 +75,9 @@ class CONTACTEDIT_OT_solve_grasp(bpy.types.Operator):
     __annotations__ = {
         "armature": StringProperty(name="Armature", description="Rig armature (empty: panel setting)"),
         "hand": StringProperty(name="Skin", description="Skinned mesh with the contact pairs (empty: panel setting)"),
+        "object": StringProperty(name="Object", description="The paired object to solve against when the skin is "
+                                                             "paired with several (empty: the only one, or the "
+                                                             "panel's Object)"),
         **solver_props(),
         "root": StringProperty(name="Root", description="Bone that carries the root location ('' = first "
                                                          "root bone), or 'object' to move the armature object"),

@@ -75,7 +75,8 @@ class ContactEditGraspSettings(bpy.types.PropertyGroup):
         "hand": PointerProperty(name="Skin", type=bpy.types.Object, poll=_is_mesh,
                                 description="Skinned mesh of the rig that carries the contact patches"),
         "target": PointerProperty(name="Object", type=bpy.types.Object, poll=_is_mesh,
-                                  description="Object for Contacts from Pose"),
+                                  description="Object for Contacts from Pose, and the object Solve Grasp poses against "
+                                              "when the skin is paired with several"),
         "live_solve": BoolProperty(name="Live Solve", default=False,
                                    description="Re-solve the hand at every step while a paired patch is "
                                                "dragged, rotated or bent (Esc puts the pose back)"),

@@ -106,6 +106,22 @@ def _refresh(op, hand_obj):
                 op.report({"WARNING"}, message)
 
 
+def paired_target(context, name, hand_obj):
+    """The object to solve against: ``name`` (the operator's Object), else
+    None when the skin is paired with one object only, else the Grasp panel's
+    Object if the skin is paired with it."""
+    if name:
+        ob = bpy.data.objects.get(name)
+        if ob is None:
+            raise ContactEditError(f"No object named {name!r}")
+        return ob
+    if len(patches.paired_objects(hand_obj)) > 1:
+        t = settings(context).target
+        if t is not None and t.name in patches.paired_objects(hand_obj):
+            return t
+    return None
+
+
 def prepare(context, op):
     """Read everything a solve needs, once.  The solver settings come from
     the operator's properties, or from the Grasp panel when the operator's
@@ -117,7 +133,7 @@ def prepare(context, op):
     arm, hand_obj = resolve(context, op.armature, op.hand)
     rig = rig_of(arm, hand_obj, op.root, getattr(op, "control_bones", ""))
     _refresh(op, hand_obj)
-    obj, pairs = patches.contact_pairs(hand_obj)      # the paired patches on the skin
+    obj, pairs = patches.contact_pairs(hand_obj, paired_target(context, getattr(op, "object", ""), hand_obj))
     hf, hb, q, m, w = gather(pairs, bridge.surface_mesh(obj))
     current = bridge.get_pose(arm, rig)
     prior, which = choose_prior(arm, rig, opt["prior"], current)
@@ -206,6 +222,7 @@ def report(prep, result):
         rep["forward_model"] = {"kind": "numpy kinematics", "dofs": prep.rig.n_dofs}
     rep["armature"] = prep.arm.name
     rep["object"] = prep.target.name
+    rep["pairs"] = int(len(prep.request.target_xyz))
     rep["ferrari_canny"] = quality.grasp_quality(prep.request.target_xyz, prep.request.target_normals)
     try:
         V, _ = prep.rig.pose(result.theta)

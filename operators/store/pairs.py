@@ -61,20 +61,32 @@ def erased_pairs(pairs, keep, theirs):
     return mine, theirs_ok
 
 
-def contact_pairs(hand_obj):
+def paired_objects(hand_obj):
+    """The objects ``hand_obj``'s patches are paired with, by name."""
+    return sorted({it.paired_object.name for it in hand_obj.contact_edit.patches
+                   if it.paired_object is not None})
+
+
+def contact_pairs(hand_obj, target=None):
     """ContactPairs of every paired patch on ``hand_obj`` (for the solver):
-    (object, [ContactPair])."""
+    (object, [ContactPair]).  ``target``: only the pairs with that object
+    (needed when the hand is paired with several objects: one is solved at
+    a time)."""
     from ...contact_edit.pairing import ContactPair
-    pairs, target = [], None
+    pairs = []
+    objects = paired_objects(hand_obj)
+    if target is None and len(objects) > 1:
+        raise ContactEditError(f"{hand_obj.name}'s patches are paired with {len(objects)} objects "
+                               f"({', '.join(objects)}): choose the one to solve (the Object field of the "
+                               "Grasp panel, or the operator's object)")
+    if target is not None and target.name not in objects:
+        raise ContactEditError(f"{hand_obj.name} has no patches paired with {target.name}"
+                               + (f" (it is paired with {', '.join(objects)})" if objects else ""))
     for item in hand_obj.contact_edit.patches:
         other = item.paired_object
-        if other is None:
+        if other is None or (target is not None and other != target):
             continue
-        if target is None:
-            target = other
-        elif other is not target:
-            raise ContactEditError("The hand's patches are paired with more than one object; "
-                                   "solve one object at a time")
+        target = other
         _, oit = find(other, item.paired_uid)
         if oit is None:
             continue

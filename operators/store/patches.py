@@ -21,7 +21,7 @@ from ...contact_edit.errors import ContactEditError
 from ..bridge.surfaces import surface  # noqa: F401  (patches.surface: the rest mesh)
 from .lookup import (find, group_members, group_of, has_pairs, indices,  # noqa: F401
                      item_at)
-from .pairs import _link, _partner, contact_pairs, erased_pairs, unpair  # noqa: F401
+from .pairs import _link, _partner, contact_pairs, erased_pairs, paired_objects, unpair  # noqa: F401
 from .reading import (_damaged, _get, _set_flags, check_current, is_stale,  # noqa: F401
                       missed, pair_indices, positions, read, read_group, surface_points)
 
