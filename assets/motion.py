@@ -3,9 +3,12 @@
 
 ``reach_grasp_lift(rig, theta_grasp, object_matrix, ...)`` animates a rig
 (any ``solvers`` Rig) through reach, grasp, lift, hold, lower, release and
-retreat of an object standing on a table: the hand comes in open from
+retreat of an object standing on a table: the hand comes in from
 ``approach`` metres away (horizontally, along the line from the object to
-the hand), closes to ``theta_grasp``, lifts hand and object by ``lift``
+the hand), opening out of the rest pose into a pre-shape on the way (the
+grasp pushed clear of the object, :func:`push_out`, so neither the closing
+nor the opening passes through it), closes to ``theta_grasp``, lifts hand
+and object by ``lift``
 metres (world +Z) while turning them by ``tilt`` about a horizontal axis
 through the object's centre (so the object's rotation changes, which the
 GRAB importer's sign test needs), holds, lowers back, opens and retreats.
@@ -29,10 +32,10 @@ import numpy as np
 from contact_edit_ext.contact_edit.errors import ContactEditError
 from contact_edit_ext.solvers.retarget import spline as bspline
 
-# phase name -> (fingers 'open'/'grasp', root 'far'/'near'/'up', weight in control points)
-PHASES = (("approach", "open", "far", 3), ("reach", "open", "near", 2), ("grasp", "grasp", "near", 4),
-          ("lift", "grasp", "up", 5), ("lower", "grasp", "near", 4), ("release", "open", "near", 2),
-          ("retreat", "open", "far", 3))
+# phase name -> (fingers 'open'/'shape'/'grasp', root 'far'/'pre'/'near'/'up', weight in control points)
+PHASES = (("approach", "open", "far", 3), ("shape", "half", "far", 2), ("reach", "shape", "pre", 2),
+          ("grasp", "grasp", "near", 4), ("lift", "grasp", "up", 5), ("lower", "grasp", "near", 4),
+          ("release", "shape", "pre", 2), ("unshape", "half", "far", 2), ("retreat", "open", "far", 3))
 MIN_CONTROL = 18
 
 
@@ -80,15 +83,17 @@ class SourceMotion:
 
 def _counts(n_control):
     """Control points per phase: weights scaled to n_control (largest remainder),
-    plateaus of the closed hand at the object ('grasp', 'lower') at least 4."""
+    plateaus of the closed hand at the object ('grasp', 'lower') at least 4,
+    and the top of the 'lift' too when there are MIN_CONTROL + 4 or more."""
+    plateaus = ("grasp", "lower", "lift") if n_control >= MIN_CONTROL + 4 else ("grasp", "lower")
+    need = np.array([4 if p[0] in plateaus else 1 for p in PHASES])
     w = np.array([p[3] for p in PHASES], float)
     raw = w * n_control / w.sum()
     c = np.floor(raw).astype(int)
     c[np.argsort(raw - c)[::-1][:n_control - c.sum()]] += 1
-    for i, p in enumerate(PHASES):
-        need = 4 if p[0] in ("grasp", "lower") else 1
-        while c[i] < need:
-            j = int(np.argmax(c - np.array([4 if q[0] in ("grasp", "lower") else 1 for q in PHASES])))
+    for i in range(len(PHASES)):
+        while c[i] < need[i]:
+            j = int(np.argmax(c - need))
             c[j] -= 1
             c[i] += 1
     return c
@@ -131,7 +136,8 @@ def moved_root(rig, theta, W):
 
 
 def reach_grasp_lift(rig, theta_grasp, object_matrix, table=None, fps=120.0, n_frames=96, n_control=24,
-                     approach=0.10, lift=0.10, tilt=np.radians(30.0), theta_open=None, object_center=None):
+                     approach=0.10, lift=0.10, tilt=np.radians(30.0), theta_open=None, object_center=None,
+                     solid=None, clearance=0.005):
     """A :class:`SourceMotion` (see the module doc).
 
     ``theta_grasp`` (D,) the grasp pose (root included), ``object_matrix``
@@ -141,7 +147,15 @@ def reach_grasp_lift(rig, theta_grasp, object_matrix, table=None, fps=120.0, n_f
     (3,) world (default the object's origin): the approach comes from the
     hand's side of it, and at the top of the lift hand and object turn by
     ``tilt`` radians about the horizontal axis through it across the
-    approach (so the object's rotation changes over the motion)."""
+    approach (so the object's rotation changes over the motion).
+    ``solid`` (a :class:`Solid`, world, the object at ``object_matrix``):
+    the hand reaches and releases in a pre-shape, the grasp pushed out of
+    the solid until it is ``clearance`` m clear (:func:`push_out`: fingers
+    opened and root backed off along the way out), so neither closing nor
+    opening passes through the object (the default thumb's rest pose lies
+    inside the mug) and the hand stays ``clearance`` above the ``table``;
+    without ``solid`` the hand opens to ``theta_open`` at
+    the grasp's root."""
     theta_grasp = rig.check_theta(np.asarray(theta_grasp, float)).copy()
     n_frames = int(n_frames)
     n_control = int(n_control)
@@ -163,14 +177,17 @@ def reach_grasp_lift(rig, theta_grasp, object_matrix, table=None, fps=120.0, n_f
     up = np.eye(4)
     up[:3, :3] = Rotation.from_rotvec(tilt * np.cross([0.0, 0.0, 1.0], away)).as_matrix()
     up[:3, 3] = centre + [0.0, 0.0, lift] - up[:3, :3] @ centre
-    roots_at = {"near": theta_grasp, "far": moved_root(rig, theta_grasp, far),
-                "up": moved_root(rig, theta_grasp, up)}
+    pre = theta_grasp if solid is None else push_out(rig, theta_grasp, solid if table is None else
+                                                     solid.with_fill(box_corners(table)), clearance).theta
+    roots_at = {"near": theta_grasp, "far": moved_root(rig, pre, far), "up": moved_root(rig, theta_grasp, up),
+                "pre": pre}
+    shaped = opened if solid is None else roots_at["pre"]
     counts = _counts(n_control)
     control, spans = [], {}
     for (name, hand_pose, where, _), c in zip(PHASES, counts):
         th = roots_at[where].copy()
-        if hand_pose == "open":
-            th[fingers] = opened[fingers]
+        if hand_pose != "grasp":
+            th[fingers] = {"open": opened, "half": 0.5 * (opened + shaped), "shape": shaped}[hand_pose][fingers]
         spans[name] = (len(control), len(control) + c)
         control += [th] * c
     control = np.clip(np.array(control), rig.lower, rig.upper)
@@ -192,6 +209,12 @@ def reach_grasp_lift(rig, theta_grasp, object_matrix, table=None, fps=120.0, n_f
             Mo[f] = rig.skin_matrices(theta[f])[0][root_bone] @ inv0
     return SourceMotion(theta=theta, spline=spl, vertices=V, faces=rig.faces, object_matrices=Mo, fps=float(fps),
                         table=table, attached=(first, last), phases=phases, dof_names=rig.dof_names())
+
+
+def box_corners(box):
+    """(8, 3) world corners of a ``problem.Box``."""
+    c = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1], indexing="ij")).reshape(3, -1).T * box.half_extents
+    return c @ box.matrix[:3, :3].T + box.matrix[:3, 3]
 
 
 def table_under(object_vertices_world, hand_vertices=None, half_extents=(0.30, 0.25, 0.02)):
@@ -275,3 +298,167 @@ def penetration_counts(motion, object_vertices, object_faces):
             _, face, C = tree.squared_distance(Xo, Fo, Q)
             out[f] = int((((Q - C) * n[face]).sum(axis=1) < 0).sum())
     return out
+
+
+class Hull:
+    """A convex fill: the convex hull of points (k,3); ``depth`` as
+    :meth:`Solid.depth` (exact inside, a lower bound of the distance out)."""
+
+    def __init__(self, points=None, planes=None):
+        from scipy.spatial import ConvexHull
+        self.planes = ConvexHull(np.asarray(points, float)).equations if planes is None else planes
+
+    def transformed(self, M):
+        R, t = np.asarray(M, float)[:3, :3], np.asarray(M, float)[:3, 3]
+        n = self.planes[:, :3] @ R.T
+        return Hull(planes=np.column_stack([n, self.planes[:, 3] - n @ t]))
+
+    def depth(self, Q):
+        s = Q @ self.planes[:, :3].T + self.planes[:, 3]            # n.x + b <= 0 inside
+        j = np.argmax(s, axis=1)
+        return -s[np.arange(len(Q)), j], self.planes[j, :3]
+
+
+@dataclass
+class Cylinder:
+    """A solid upright cylinder fill (a cup with its cavity filled): axis
+    through ``center`` (3,) world along +Z from ``z0`` to ``z1`` (m),
+    ``radius`` m; ``depth`` as :meth:`Solid.depth`."""
+    center: np.ndarray
+    radius: float
+    z0: float
+    z1: float
+
+    def transformed(self, M):
+        M = np.asarray(M, float)
+        if np.abs(M[:3, :3] - np.eye(3)).max() > 1e-12:
+            raise ContactEditError("A cylinder fill can only be translated")
+        c = np.asarray(self.center, float) + M[:3, 3]
+        return Cylinder(c, self.radius, self.z0 + M[2, 3], self.z1 + M[2, 3])
+
+    def depth(self, Q):
+        xy = Q[:, :2] - np.asarray(self.center, float)[:2]
+        r = np.linalg.norm(xy, axis=1)
+        side = np.column_stack([xy / np.maximum(r, 1e-12)[:, None], np.zeros(len(Q))])
+        ways = np.stack([self.radius - r, Q[:, 2] - self.z0, self.z1 - Q[:, 2]], axis=1)
+        k = np.argmin(ways, axis=1)
+        n = np.where((k == 0)[:, None], side, np.where((k == 1)[:, None], [0.0, 0.0, -1.0], [0.0, 0.0, 1.0]))
+        return ways[np.arange(len(Q)), k], n
+
+
+class Solid:
+    """What the hand must stay out of (world, metres): a closed triangle
+    mesh ``V`` (n,3), ``F`` (m,3) (inside: the closest face's back side) and optional convex ``fills`` (lists of
+    points whose convex hulls are solid too: a cup's cavity, so a hand that
+    went through its thin wall counts as inside, not as out again).
+
+    :meth:`depth` gives per point the penetration depth (m; > 0 inside,
+    < 0 outside: minus the distance, a lower bound of it for the fills)
+    and the unit outward direction of the nearest way out."""
+
+    def __init__(self, V, F, fills=()):
+        self._set(V, F, [f if hasattr(f, "depth") else Hull(f) for f in fills])
+
+    def _set(self, V, F, planes):
+        import igl
+        self.V = np.ascontiguousarray(V, float)
+        self.F = np.ascontiguousarray(F, np.int64)
+        self.planes = planes
+        self.lo, self.hi = self.V.min(axis=0), self.V.max(axis=0)
+        self.tree = igl.AABB()
+        self.tree.init(self.V, self.F)
+        T = self.V[self.F]
+        self.face_normals = np.cross(T[:, 1] - T[:, 0], T[:, 2] - T[:, 0])
+
+    def transformed(self, M):
+        """The solid moved by the world rigid transform ``M`` (4,4)."""
+        R, t = np.asarray(M, float)[:3, :3], np.asarray(M, float)[:3, 3]
+        out = Solid.__new__(Solid)
+        out._set(self.V @ R.T + t, self.F, [f.transformed(M) for f in self.planes])
+        return out
+
+    def with_fill(self, points):
+        """This solid with the convex hull of ``points`` (k,3) solid too."""
+        out = Solid.__new__(Solid)
+        out.__dict__.update(self.__dict__)
+        out.planes = self.planes + [Hull(points)]
+        return out
+
+    def depth(self, P, band=0.02):
+        """(depth (k,), outward unit normals (k,3)) of the points P (k,3);
+        points more than ``band`` m outside the bounding box get -band."""
+        P = np.asarray(P, float)
+        depth, normal = np.full(len(P), -band), np.zeros((len(P), 3))
+        near = np.flatnonzero(((P >= self.lo - band) & (P <= self.hi + band)).all(axis=1))
+        if not len(near):
+            return depth, normal
+        Q = np.ascontiguousarray(P[near])
+        d2, face, C = self.tree.squared_distance(self.V, self.F, Q)
+        behind = ((Q - C) * self.face_normals[face]).sum(axis=1) < 0          # the closest face's side
+        S = np.sqrt(d2) * np.where(behind, -1.0, 1.0)
+        d = -S
+        u = (Q - C) * np.sign(S)[:, None]
+        for fill in self.planes:
+            dh, uh = fill.depth(Q)
+            take = dh > d
+            d[take], u[take] = dh[take], uh[take]
+        depth[near] = d
+        normal[near] = u / np.maximum(np.linalg.norm(u, axis=1, keepdims=True), 1e-12)
+        return depth, normal
+
+
+@dataclass
+class PushOut:
+    """What :func:`push_out` did: ``theta`` the pose, ``depth`` its deepest
+    point (m, < 0: clear by that much), ``iterations``, ``retreat`` the
+    mean displacement of the skin (world m), ``finger_change`` the largest
+    finger DOF change (rig units)."""
+    theta: np.ndarray
+    depth: float
+    iterations: int
+    retreat: np.ndarray
+    finger_change: float
+
+
+def push_out(rig, theta, solid, clearance=0.0, margin=2e-4, step=0.002, iterations=200, damping=0.05):
+    """The pose ``theta`` pushed out of ``solid`` until every skin vertex is
+    at least ``clearance`` m outside it (0: touching, the deepest point at
+    most 0 m in).  The idea of the hold test's opening
+    (``solvers/sim/hold.open_pose``) on the skin mesh: per iteration the DOF
+    change x taking every vertex within ``margin`` of the surface its depth
+    + ``margin`` out along its outward normal (at most ``step`` m), i.e.
+    J x = b with J the normal rows of the skin Jacobian, solved as bounded
+    damped least squares (``damping`` per rad, per cm for locations; the
+    joint bounds hold, so a finger at its bound leaves the way out to the
+    others and to the root).  As in the hold test the root only backs off
+    (translates): a turned wrist would swing the far side of the hand into
+    the table.  A :class:`PushOut`."""
+    from scipy.optimize import lsq_linear
+    roots = root_dofs(rig)
+    fingers = np.setdiff1d(np.arange(rig.n_dofs), roots)
+    scale = np.array([100.0 if d.kind == "loc" else 1.0 for d in rig.dofs])     # per cm / per rad
+    th0 = rig.check_theta(np.asarray(theta, float)).copy()
+    th = th0.copy()
+    lo, hi = np.asarray(rig.lower, float), np.asarray(rig.upper, float)
+    turn = np.ones(rig.n_dofs, bool)               # the DOFs that move: all but the root's rotation
+    turn[[k for k in roots if rig.dofs[k].kind == "rot"]] = False
+    worst = np.inf
+    for it in range(iterations):
+        P = rig.skin(th)[0]
+        d, n = solid.depth(P, band=clearance + 0.02)
+        d = d + clearance
+        worst = float(d.max())
+        if worst <= 0.0:
+            return PushOut(th, worst - clearance, it, rig.skin(th)[0].mean(axis=0) - rig.skin(th0)[0].mean(axis=0),
+                           float(np.abs(th - th0)[fingers].max()) if len(fingers) else 0.0)
+        bad = np.flatnonzero(d > -margin)
+        _, _, JP, _ = rig.jacobians(th, rig.vertex_binding(bad))
+        A = np.einsum("kc,kdc->kd", n[bad], JP)
+        b = np.clip(d[bad] + margin, 0.0, step)
+        M = np.vstack([A, damping * step * np.diag(scale)])
+        lower = np.where(turn, np.minimum(lo - th, 0.0), 0.0)
+        upper = np.where(turn, np.maximum(hi - th, 0.0), 0.0) + 1e-15
+        r = lsq_linear(M, np.concatenate([b, np.zeros(rig.n_dofs)]), bounds=(lower, upper), lsmr_tol="auto")
+        th = th + r.x
+    raise ContactEditError(f"The hand could not be moved out of the object in {iterations} steps "
+                           f"(still {worst * 1e3:.2f} mm in)")

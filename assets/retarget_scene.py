@@ -6,9 +6,12 @@ Run with the bpy module (``python assets/retarget_scene.py --out out/retarget``)
 or call :func:`build` (the tests' fixture).  It
 
 1. opens ``assets/default_scene.blend`` and solves the default mug grasp as
-   ``scripts/demo.py`` does (default contact set, wrist first, then all DOFs);
+   ``scripts/demo.py`` does (default contact set, wrist first, then all DOFs),
+   then pushes it out of the mug (``motion.push_out``): it touches the mug
+   without penetrating it;
 2. generates the reach-grasp-lift-release motion on the retargeting spline's
-   knots (``assets/motion.py``) over a table box under the mug;
+   knots (``assets/motion.py``) over a table box under the mug, the hand
+   reaching and releasing in a pre-shape 5 mm clear of the mug;
 3. bakes it to a vertex-animated mesh ``CE_SourceHand`` (absolute shape keys,
    no skeleton; ``operators/retarget/importer.build_source_motion``), keys the
    mug, adds the table ``CE_Table`` and stores the contacts found by distance;
@@ -39,6 +42,7 @@ SCENE = ROOT / "assets" / "default_scene.blend"
 FRAME_START = 1
 VARIANT_AT = (-0.25, 0.0, 0.0)
 ROBOT_AT = (0.25, 0.0, 0.0)
+FOOT = 1.0                         # metres: the mug's solid reaches this far under it (the table will be there)
 CONTACT_THRESHOLD = 0.003          # metres: contacts by distance in the generated motion
 
 
@@ -55,11 +59,31 @@ class RetargetScene:
     mug_vertices: np.ndarray        # the mug in its own frame (the contacts' vertex order)
     mug_faces: np.ndarray
     timings: dict = field(default_factory=dict)
+    push: object = None             # assets.motion.PushOut: the grasp pushed out of the mug
 
 
-def solve_mug_grasp(rig, hand, mug, mug_location, density=0.3):
+def mug_solid(mug_vertices_world, mug_faces, mug_location):
+    """The mug standing upright at ``mug_location`` (its axis along world Z)
+    as a ``motion.Solid`` (world): its mesh, and its cup filled (a solid
+    cylinder of the cup's radius, reaching ``FOOT`` under it) so a hand
+    through the 5.5 mm wall is inside, not in the cavity, and the way out
+    of the bottom rim is sideways (the table will stand there)."""
+    from .motion import Cylinder, Solid
+    from .objects import MUG
+    V = np.asarray(mug_vertices_world, float)
+    c = np.asarray(mug_location, float)
+    top = V[np.linalg.norm(V[:, :2] - c[:2], axis=1) <= MUG["radius"] + 1e-4, 2].max()
+    return Solid(V, mug_faces, fills=[Cylinder(c, MUG["radius"], V[:, 2].min() - FOOT, top)])
+
+
+def solve_mug_grasp(rig, hand, mug, mug_location, density=0.3, solid=None):
     """theta of the default hand holding the mug (demo.py's staged SLSQP solve
-    of the default contact set; ``density`` thins the painted pads)."""
+    of the default contact set; ``density`` thins the painted pads), then
+    pushed out of the mug (``motion.push_out`` on ``solid``, default
+    :func:`mug_solid`): the solve's contact term pulls the palm ~5.6 mm into
+    the wall; the pushed pose touches the mug (deepest skin vertex at most
+    0 m in) without penetrating it.  Returns (theta, solve result,
+    ``motion.PushOut``)."""
     from contact_edit_ext.contact_edit.pairing import gather
     from contact_edit_ext.solvers import grasp
     from .contacts import default_mug_pairs
@@ -70,7 +94,9 @@ def solve_mug_grasp(rig, hand, mug, mug_location, density=0.3):
     common = dict(weights={"distance": w, "prior": grasp.default_prior_weights(rig)}, method="LD_SLSQP")
     s1 = grasp.solve(rig, hf, hb, q, m, theta0=rig.rest_theta, locked=fingers, **common)
     s2 = grasp.solve(rig, hf, hb, q, m, theta0=s1.theta, **common)
-    return s2.theta, s2
+    from .motion import push_out
+    out = push_out(rig, s2.theta, mug_solid(mug.V, mug.F, mug_location) if solid is None else solid)
+    return out.theta, s2, out
 
 
 def write_files(out, motion, mug_V, mug_F, hand_rest_V, hand_F, object_contacts, hand_contacts):
@@ -117,13 +143,14 @@ def build(out, n_frames=96, n_control=24, fps=120.0, targets=True, save=True, sc
     mug_V, mug_F = bridge.mesh_arrays(mug_obj.data)
     t["load_s"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    theta_grasp, _ = solve_mug_grasp(rig, hand, mug, mug_obj.location)
+    solid = mug_solid(mug.V, mug.F, mug_obj.location)
+    theta_grasp, _, pushed = solve_mug_grasp(rig, hand, mug, mug_obj.location, solid=solid)
     t["grasp_s"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     M0 = np.array(mug_obj.matrix_world)
     table = gen.table_under(mug.V, rig.skin(theta_grasp)[0])
     motion = gen.reach_grasp_lift(rig, theta_grasp, M0, table=table, fps=fps, n_frames=n_frames,
-                                  n_control=n_control, object_center=mug.V.mean(axis=0))
+                                  n_control=n_control, object_center=mug.V.mean(axis=0), solid=solid)
     obj_c, hand_c = gen.contacts_by_distance(motion, mug_V, mug_F, CONTACT_THRESHOLD)
     t["motion_s"] = time.perf_counter() - t0
     t0 = time.perf_counter()
@@ -148,7 +175,7 @@ def build(out, n_frames=96, n_control=24, fps=120.0, targets=True, save=True, sc
         t["save_s"] = time.perf_counter() - t0
     return RetargetScene(motion=motion, theta_grasp=theta_grasp, object_contacts=obj_c, hand_contacts=hand_c,
                          files=files, objects=names, hand_faces=rig.faces, mug_vertices=mug_V, mug_faces=mug_F,
-                         timings=t)
+                         timings=t, push=pushed)
 
 
 def main(argv=None):

@@ -12,9 +12,14 @@ object (object-local positions and outward normals).
 * ``mode='given'``: each given object vertex casts a ray along its normal to
   the source hand posed at that frame (flipped when it is inside the hand:
   penetration), pairs farther than ``cutoff`` dropped (the thesis' dense
-  pairing, ``contact_edit.pairing.pair_by_rays``);
+  pairing, ``contact_edit.pairing.pair_by_rays``, here :func:`pair_near`:
+  per frame only the hand faces near the contacts get a tree, and inside
+  is read off the rays themselves instead of a winding number over the
+  whole hand; on the generated test motion the kept pairs are the same);
 * ``mode='distance'``: hand vertices within ``threshold`` of the object
-  surface (or inside it) pair with their closest object point (6.2.1 item 2).
+  surface (or inside it) pair with their closest object point (6.2.1 item 2);
+  the object is rigid, so its tree is built once in its own frame and only
+  the hand vertices within its bounding box (+ ``threshold``) are queried.
 
 World space and object space in metres (scene units); frames are indices
 0..F-1 into the sequence (``frames`` holds the scene frame numbers).
@@ -25,7 +30,7 @@ import numpy as np
 
 from ...contact_edit import args
 from ...contact_edit.errors import ContactEditError
-from ...contact_edit.pairing import pair_by_rays
+from ...contact_edit.pairing import ray_hits
 
 
 @dataclass
@@ -111,17 +116,17 @@ class SourceContacts:
 
 class _Posed:
     """The source hand at one frame, as much of a SurfaceMesh as the ray
-    pairing needs (V, F, aabb, mean_edge_length, barycentric) without the
-    per-frame validation cost."""
+    pairing needs (V, F, aabb, barycentric) without the per-frame
+    validation cost; ``faces`` restricts it to those faces (indices into
+    ``F``; ``F`` then holds only them, ``index`` maps back)."""
 
-    def __init__(self, V, F):
+    def __init__(self, V, F, faces=None):
         import igl
         self.V = np.ascontiguousarray(V, float)
-        self.F = np.ascontiguousarray(F, np.int64)
+        self.index = np.arange(len(F)) if faces is None else np.asarray(faces, np.int64)
+        self.F = np.ascontiguousarray(np.asarray(F, np.int64)[self.index])
         self.aabb = igl.AABB()
         self.aabb.init(self.V, self.F)
-        e = self.V[self.F] - self.V[self.F[:, [1, 2, 0]]]
-        self.mean_edge_length = float(np.linalg.norm(e, axis=2).mean())
 
     def barycentric(self, faces, xyz):
         a, b, c = (self.V[self.F[faces, i]] for i in range(3))
@@ -134,14 +139,65 @@ class _Posed:
         return np.column_stack([1.0 - v - w, v, w])
 
 
-def vertex_normals(V, F):
-    """Area-weighted unit vertex normals (V,3) of a triangle mesh."""
+def _faces_near(V, F, xyz, reach, edge):
+    """Indices of the faces of (V, F) that may meet a segment of length
+    ``reach`` from one of the points ``xyz`` (k,3): those with a vertex in
+    the points' bounding box grown by ``reach`` + ``edge`` (m, at least the
+    longest edge)."""
+    lo, hi = xyz.min(axis=0) - reach - edge, xyz.max(axis=0) + reach + edge
+    inside = ((V >= lo) & (V <= hi)).all(axis=1)
+    return np.flatnonzero(inside[F].any(axis=1))
+
+
+def pair_near(xyz, normals, V, F, cutoff, mean_edge, max_edge):
+    """The ray pairing of ``contact_edit.pairing.pair_by_rays`` (each point
+    looks along its unit normal for the hand, flipped when it is inside the
+    hand, pairs beyond ``cutoff`` dropped) on the posed hand (V, F) cut to
+    the faces within ``cutoff`` of the points, which every kept ray meets.
+    Inside is decided by the same rays instead of a winding number over the
+    whole hand: the first hit within the cutoff along +n (else along -n)
+    seen from behind its face (the hand closed and oriented outward); with
+    no hit in either direction the point pairs with nothing either way.
+    Returns (kept point indices, hand faces, bary, distance)."""
+    near = _faces_near(V, F, xyz, cutoff, max_edge)
+    if not len(near):
+        return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros(0)
+    hand = _Posed(V, F, near)
+    eps = 1e-6 * mean_edge
+    fn = np.cross(V[hand.F[:, 1]] - V[hand.F[:, 0]], V[hand.F[:, 2]] - V[hand.F[:, 0]])
+    hits = []
+    for sgn in (1.0, -1.0):
+        d = sgn * normals
+        faces, bary, t = ray_hits(hand, xyz - eps * d, d)
+        ok = (faces >= 0) & (t - eps <= cutoff)
+        back = ok & ((fn[np.maximum(faces, 0)] * d).sum(axis=1) > 0)
+        hits.append((faces, bary, t, ok, back))
+    (f_out, b_out, t_out, ok_out, back_out), (f_in, b_in, t_in, ok_in, back_in) = hits
+    inside = np.where(ok_out, back_out, back_in)
+    keep = np.where(inside, ok_in, ok_out)
+    idx = np.flatnonzero(keep)
+    ins = inside[idx]
+    faces = np.where(ins, f_in[idx], f_out[idx])
+    bary = np.where(ins[:, None], b_in[idx], b_out[idx])
+    t = np.where(ins, t_in[idx], t_out[idx])
+    return idx, hand.index[faces], bary.reshape(-1, 3), np.maximum(t - eps, 0.0)
+
+
+def vertex_normals(V, F, incidence=None):
+    """Area-weighted unit vertex normals (V,3) of a triangle mesh
+    (``incidence``: :func:`_incidence` of F, reused across frames)."""
     n = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
-    N = np.zeros_like(V)
-    for i in range(3):
-        np.add.at(N, F[:, i], n)
+    N = (incidence if incidence is not None else _incidence(F, len(V))) @ n
     ln = np.linalg.norm(N, axis=1, keepdims=True)
     return N / np.where(ln > 0, ln, 1.0)
+
+
+def _incidence(F, n_vertices):
+    """(V, T) sparse vertex-face incidence: row v sums the faces holding v."""
+    from scipy.sparse import csr_matrix
+    F = np.asarray(F, np.int64)
+    return csr_matrix((np.ones(F.size), (F.reshape(-1), np.repeat(np.arange(len(F)), 3))),
+                      shape=(n_vertices, len(F)))
 
 
 def vertex_points(F, n_vertices, vertices):
@@ -176,11 +232,14 @@ def _spread(P, k):
         return np.arange(n)
     chosen = np.empty(k, np.int64)
     chosen[0] = 0
-    d = np.linalg.norm(P - P[0], axis=1)
+    P = np.ascontiguousarray(P, float)
+    diff = P - P[0]
+    d = np.einsum("ij,ij->i", diff, diff)                 # squared: the same argmax, no square roots
     for i in range(1, k):
         j = int(np.argmax(d))
         chosen[i] = j
-        d = np.minimum(d, np.linalg.norm(P - P[j], axis=1))
+        diff = P - P[j]
+        np.minimum(d, np.einsum("ij,ij->i", diff, diff), out=d)
     return np.sort(chosen)
 
 
@@ -207,14 +266,19 @@ def extract_contacts(seq, mode="given", threshold=0.004, cutoff=0.015, facing=FA
         raise ContactEditError("This motion has no given contacts: extract them by distance instead")
     Vo, Fo = seq.object_vertices, seq.object_faces
     No = vertex_normals(Vo, Fo)
+    Fh = np.asarray(seq.hand_faces, np.int64)
+    inc = _incidence(Fh, seq.hand_vertices.shape[1])        # hand vertex normals per frame: one sparse product
+    e = np.linalg.norm(seq.hand_vertices[0][Fh] - seq.hand_vertices[0][Fh[:, [1, 2, 0]]], axis=2)
+    edges = (float(e.mean()), 2.0 * float(e.max()))          # frame 0's mean (the rays' start offset), 2x longest
     obj = None
     if mode == "distance":
         import igl
-        obj = igl.AABB()
+        obj = igl.AABB()                                     # the object is rigid: its tree once, in its frame
         obj.init(np.ascontiguousarray(Vo), np.ascontiguousarray(Fo))
         fn = np.cross(Vo[Fo[:, 1]] - Vo[Fo[:, 0]], Vo[Fo[:, 2]] - Vo[Fo[:, 0]])
         fn /= np.linalg.norm(fn, axis=1, keepdims=True)
-        used = np.unique(seq.hand_faces)
+        used = np.unique(Fh)
+        box_lo, box_hi = Vo.min(axis=0) - threshold, Vo.max(axis=0) + threshold
     out = SourceContacts([], [], [], [], [], mode=mode)
     F = seq.n_frames
     not_facing = paired = 0
@@ -228,23 +292,29 @@ def extract_contacts(seq, mode="given", threshold=0.004, cutoff=0.015, facing=FA
             if len(idx) == 0:
                 _append_empty(out)
             else:
-                hand = _Posed(seq.hand_vertices[f], seq.hand_faces)
+                V = seq.hand_vertices[f]
                 xyz, nrm = Vo[idx] @ R.T + t, No[idx] @ R.T
-                keep, hf, hb, d = pair_by_rays(xyz, nrm, hand, cutoff)
+                nrm = nrm / np.linalg.norm(nrm, axis=1, keepdims=True)
+                keep, hf, hb, d = pair_near(xyz, nrm, V, Fh, cutoff, *edges)
                 paired += len(keep)
-                ok = _facing(seq, f, hf, hb, nrm[keep]) < -facing
+                ok = _facing(seq, f, hf, hb, nrm[keep], inc) < -facing
                 not_facing += int((~ok).sum())
                 _append(out, hf[ok], hb[ok], Vo[idx[keep[ok]]], No[idx[keep[ok]]], d[ok], seq, f, max_pairs)
         else:
             import igl
             P = (seq.hand_vertices[f][used] - t) @ R          # object frame
-            d2, tri, C = obj.squared_distance(Vo, Fo, P)
-            ins = igl.fast_winding_number(Vo, Fo, P) > 0.5
+            cand = np.flatnonzero(((P >= box_lo) & (P <= box_hi)).all(axis=1))   # farther: neither near nor in
+            P = np.ascontiguousarray(P[cand])
+            if len(P):
+                d2, tri, C = obj.squared_distance(Vo, Fo, P)
+                ins = igl.fast_winding_number(Vo, Fo, P) > 0.5
+            else:
+                d2, tri, C, ins = np.zeros(0), np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros(0, bool)
             near = (np.sqrt(d2) <= threshold) | ins
-            v = used[near]
-            hf, hb = vertex_points(seq.hand_faces, seq.hand_vertices.shape[1], v)
+            v = used[cand[near]]
+            hf, hb = vertex_points(Fh, seq.hand_vertices.shape[1], v)
             on = fn[np.asarray(tri)[near]]
-            ok = _facing(seq, f, hf, hb, on @ R.T) < -facing
+            ok = _facing(seq, f, hf, hb, on @ R.T, inc) < -facing
             not_facing += int((~ok).sum())
             _append(out, hf[ok], hb[ok], C[near][ok], on[ok], np.sqrt(d2[near])[ok], seq, f, max_pairs)
         if progress is not None:
@@ -261,13 +331,13 @@ def extract_contacts(seq, mode="given", threshold=0.004, cutoff=0.015, facing=FA
     return out
 
 
-def _facing(seq, f, hf, hb, object_normals):
+def _facing(seq, f, hf, hb, object_normals, incidence=None):
     """n_hand . n_object (k,) of pairs at frame f (hand vertex normals of the
     posed frame, blended barycentrically)."""
     if not len(hf):
         return np.zeros(0)
     V = seq.hand_vertices[f]
-    N = vertex_normals(V, seq.hand_faces)
+    N = vertex_normals(V, seq.hand_faces, incidence)
     n = np.einsum("ki,kij->kj", hb, N[seq.hand_faces[hf]])
     n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
     return (n * object_normals).sum(axis=1)

@@ -91,6 +91,25 @@ def test_generated_motion_is_a_vertex_animated_mesh_on_the_spline(data):
     assert bpy.context.scene.render.fps == 120 and bpy.context.scene.frame_end == N_FRAMES
 
 
+def test_generated_source_touches_the_mug_without_penetrating_it(data):
+    """The source grasp is pushed out of the mug (the solve alone sinks the palm
+    ~5.6 mm through its wall) and the hand reaches and releases in a pre-shape:
+    no frame penetrates, the held frames touch."""
+    from assets import retarget_scene
+    from contact_edit_ext.solvers.retarget import metrics
+    m = data.motion
+    solid = retarget_scene.mug_solid(data.mug_vertices, data.mug_faces, (0.0, 0.0, 0.0))   # the mug's own frame
+    assert data.push.depth <= 0.0 and data.push.iterations > 0          # it was in, it is out
+    M = m.object_matrices
+    H = np.einsum("fvi,fij->fvj", m.vertices - M[:, None, :3, 3], M[:, :3, :3])   # the hand in the mug's frame
+    deepest = np.array([solid.depth(h, band=0.001)[0].max() for h in H])   # only vertices within 1 mm of its box
+    assert deepest.max() <= 0.3e-3                                       # the issue's bound: 0.3 mm
+    assert not metrics.inside_mesh(data.mug_vertices, data.mug_faces, H[::3].reshape(-1, 3)).any()   # winding no.
+    g = m.grasp_frames
+    assert deepest[g].min() > -0.3e-3                                   # touching while held
+    assert solid.depth(H[0], band=0.1)[0].max() < -0.05 and solid.depth(H[-1], band=0.1)[0].max() < -0.05   # away
+
+
 def import_file(data, conv, tmp_path, **kw):
     bpy.ops.wm.read_factory_settings(use_empty=True)
     rep_path = tmp_path / f"import_{conv}.json"

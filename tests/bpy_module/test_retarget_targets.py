@@ -83,7 +83,7 @@ def _measure(sess, theta):
 def _check_ours(rep, sess, limits):
     m = rep["metrics"]
     print(json.dumps({k: m[k] for k in ("contact", "object", "table", "self", "violations", "marker")}))
-    assert m["contact_frames"] >= 0.8 * N_FRAMES
+    assert m["contact_frames"] >= 0.65 * N_FRAMES                  # the hand touches only from the reach on
     assert m["contact"]["mean"] < limits["contact"]                 # metres, paired point distance
     assert m["contact"]["normal_alignment"] > limits["alignment"]
     assert m["object"]["mean_percent"] < limits["object"]
@@ -116,11 +116,11 @@ def _baselines(sess, rep):
 
 def test_variant_through_retarget_run_and_the_baselines(scene, tmp_path):
     rep, sess = _retarget(scene, "variant", tmp_path)
-    _check_ours(rep, sess, {"contact": 0.0065, "alignment": 0.8, "object": 5.0})
+    _check_ours(rep, sess, {"contact": 0.0056, "alignment": 0.8, "object": 1.5})
     b = _baselines(sess, rep)
     ours = b["ours"]["contact"]["mean"]
     for name in ("fingertip", "dexpilot"):
-        assert b[name]["contact"]["mean"] > 1.25 * ours, name
+        assert b[name]["contact"]["mean"] > 1.5 * ours, name
     _tangent_check(sess)
 
 
@@ -147,4 +147,4 @@ def _tangent_check(sess):
 def test_robot_through_retarget_run(scene, tmp_path):
     rep, sess = _retarget(scene, "robot", tmp_path)
     assert sess.rig.n_dofs == 22 and rep["solve"]["dofs"] == 22             # 16 joints + the 6-DOF palm
-    _check_ours(rep, sess, {"contact": 0.0135, "alignment": 0.65, "object": 6.5})
+    _check_ours(rep, sess, {"contact": 0.0115, "alignment": 0.65, "object": 2.0})
