@@ -37,6 +37,7 @@ bench: $(STAMP)
 	$(PY) bench/retarget.py --write docs/benchmarks.md
 	$(PY) bench/batch.py --write docs/benchmarks.md
 	$(PY) bench/animation.py --write docs/benchmarks.md
+	$(PY) bench/contact_mpc.py --write docs/benchmarks.md
 
 pictures: $(STAMP)
 	$(PY) scripts/render_models.py
