@@ -228,9 +228,15 @@ def _main_guard():
     return main, saved
 
 
+IN_PROCESS_FRAMES = 48     # fewer frames are solved here: a spawned pool takes ~3-4 s to start, which
+                           # is more than 48 frames cost on one core (a refinement round re-solves ~15)
+
+
 def run_frames(problem, frames, seeds, priors, workers=1, chunk=None, progress=None, stop=None, **options):
     """Solve ``frames`` (k,) from ``seeds`` (k, D) with ``priors`` (k, D),
-    frames independent; returns a :class:`PassResult` in the order given."""
+    frames independent; returns a :class:`PassResult` in the order given.
+    Up to :data:`IN_PROCESS_FRAMES` frames are solved in this process
+    whatever ``workers`` says (the result is the same)."""
     _check(problem, progress, stop)
     frames = args.indices("frames", np.reshape(frames, -1), problem.n_frames, "frames")
     k = len(frames)
@@ -260,7 +266,7 @@ def run_frames(problem, frames, seeds, priors, workers=1, chunk=None, progress=N
         full = np.asarray(out[0]).reshape(k, D)
         return Stopped(f"Retargeting stopped after {int(solved.sum())} of {k} frames", full, solved.copy())
 
-    if workers == 1 or k <= chunk:
+    if workers == 1 or k <= max(chunk, IN_PROCESS_FRAMES):
         for idx in pieces:
             if stop is not None and stop.is_set():
                 raise stopped()

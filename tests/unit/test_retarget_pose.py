@@ -119,11 +119,14 @@ def test_identity_recovery_and_pass1_seeds(hand, identity):
     assert (res.iterations < 30).all()
 
 
-def test_pool_equals_inline_and_reports_progress(identity):
+def test_pool_equals_inline_and_reports_progress(identity, monkeypatch):
     prob, thetas, roots = identity
     inline = passes.pass2(prob, roots, workers=1)
     seen = []
-    pooled = passes.pass2(prob, roots, workers=2, chunk=2, progress=lambda d, t: seen.append((d, t)))
+    monkeypatch.setattr(passes, "IN_PROCESS_FRAMES", 0)          # the pool even for these few frames
+    pooled = passes.pass2(prob, roots, workers=2, chunk=2, progress=lambda d, t: seen.append((d, t)), result=True)
+    assert pooled.workers == 2
+    pooled = pooled.thetas
     assert np.abs(pooled - inline).max() < 1e-9
     assert [d for d, _ in seen] == sorted(d for d, _ in seen) and seen[-1] == (F, F) and len(seen) == 3
     # resolve (refinement) from perturbed seeds converges back near the truth
@@ -132,6 +135,10 @@ def test_pool_equals_inline_and_reports_progress(identity):
     seeds[:, prob.root_dofs] = thetas[frames][:, prob.root_dofs]
     again = passes.resolve(prob, frames, seeds)
     assert np.abs(again - thetas[frames]).max() < 0.02
+    # a few frames asked of a pool are solved in this process (a pool costs seconds to start): same result
+    monkeypatch.setattr(passes, "IN_PROCESS_FRAMES", 48)
+    few = passes.run_frames(prob, frames, seeds, seeds, workers=2)
+    assert few.workers == 1 and np.array_equal(few.thetas, passes.run_frames(prob, frames, seeds, seeds).thetas)
 
 
 def test_stop_flag_stops(identity):
