@@ -295,36 +295,9 @@ def _modal_range_op(**props):
     """A stand-in for the Solve Frame Range operator running the real
     operator's job methods (operators/retarget/job.py) on timer events, and
     a context with a window manager but no window."""
-    from types import SimpleNamespace as NS
+    from job_driver import windowless_job
     from contact_edit_ext.operators.animation.ops import CONTACTEDIT_OT_solve_frame_range as OT
-    from contact_edit_ext.operators.retarget.job import PROGRESS
-
-    class WM:
-        event_timer_remove = modal_handler_add = progress_end = progress_begin = staticmethod(lambda *a: None)
-        progress_update = staticmethod(lambda *a: None)
-
-    class Op:
-        steps, restore, _start, _put_back, _end, modal = (OT.steps, OT.restore, OT._start, OT._put_back, OT._end,
-                                                          OT.modal)
-        bl_label, bl_idname = OT.bl_label, "CONTACTEDIT_OT_solve_frame_range"
-        _gen = _timer = stop = None
-
-        def __init__(self):
-            self.reports = []
-
-        def report(self, kind, message):
-            self.reports.append((next(iter(kind)), message))
-
-    op = Op()
-    for p in bpy.ops.contact_edit.solve_frame_range.get_rna_type().properties:
-        if p.identifier != "rna_type":
-            setattr(op, p.identifier, p.default)
-    op.__dict__.update(props)
-    op.properties = NS(is_property_set=lambda name: name in props, bl_rna=NS(properties=[]))
-    ctx = NS(scene=bpy.context.scene, view_layer=bpy.context.view_layer, window=None, window_manager=WM(),
-             workspace=NS(status_text_set=lambda text: None))
-    PROGRESS.update(running=True, operator=op.bl_idname, labels=[], ticks=0)
-    return op, ctx, PROGRESS
+    return windowless_job(OT, "solve_frame_range", props, extra=())
 
 
 def test_the_window_job_shows_progress_and_esc_puts_the_rig_back(scene_file):

@@ -146,36 +146,9 @@ def test_progress_and_stop(values):
 def _modal_op(**props):
     """The design study operator's window path (JobOperator.modal) driven
     with fake timer / Esc events (no window in the bpy module)."""
-    from types import SimpleNamespace as NS
+    from job_driver import windowless_job
     from contact_edit_ext.operators.design.ops import CONTACT_EDIT_OT_design_study as OT
-    from contact_edit_ext.operators.retarget.job import PROGRESS
-
-    class WM:
-        event_timer_remove = modal_handler_add = progress_end = progress_begin = staticmethod(lambda *a: None)
-        progress_update = staticmethod(lambda *a: None)
-
-    class Op:
-        steps, _inputs, restore, _start, _put_back, _end, modal = (
-            OT.steps, OT._inputs, OT.restore, OT._start, OT._put_back, OT._end, OT.modal)
-        bl_label, bl_idname = OT.bl_label, "CONTACT_EDIT_OT_design_study"
-        _gen = _timer = stop = None
-
-        def __init__(self):
-            self.reports = []
-
-        def report(self, kind, message):
-            self.reports.append((next(iter(kind)), message))
-
-    op = Op()
-    for p in bpy.ops.contact_edit.design_study.get_rna_type().properties:
-        if p.identifier != "rna_type":
-            setattr(op, p.identifier, p.default)
-    op.__dict__.update(props)
-    op.properties = NS(is_property_set=lambda name: name in props, bl_rna=NS(properties=[]))
-    ctx = NS(scene=bpy.context.scene, view_layer=bpy.context.view_layer, window=None, window_manager=WM(),
-             workspace=NS(status_text_set=lambda text: None))
-    PROGRESS.update(running=True, operator=op.bl_idname, labels=[], ticks=0)
-    return op, ctx, PROGRESS
+    return windowless_job(OT, "design_study", props, extra=("_inputs",))
 
 
 def test_window_job_shows_progress_and_esc_cancels(study):
