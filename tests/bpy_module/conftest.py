@@ -11,3 +11,4 @@ def registered():
     register()
     yield
     unregister()
+

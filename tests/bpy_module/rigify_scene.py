@@ -59,3 +59,17 @@ def curl(rig, amount=0.6):
             b.rotation_mode = "XYZ"
             b.rotation_euler[0] = amount
     return math.degrees(amount)
+
+
+def forget_rigify():
+    """Disable Rigify and drop the load_post handlers it leaves behind (Blender
+    5.0's Rigify keeps its versioning handler after it is disabled, which then
+    prints a traceback whenever a file with an armature is opened: noise in
+    later tests' stderr)."""
+    import addon_utils
+    import bpy
+    addon_utils.disable("rigify", default_set=True)
+    for handlers in (bpy.app.handlers.load_post, bpy.app.handlers.load_pre):
+        for h in list(handlers):
+            if getattr(h, "__module__", "").startswith("rigify"):
+                handlers.remove(h)

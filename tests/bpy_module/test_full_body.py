@@ -46,7 +46,9 @@ def sit(registered):
     sit_demo.store_contacts(scene, contacts)
     stages = sit_demo.solve_stages(rig, contacts, sit_demo.default_stages(), rig.rest_theta, max_iter=ITERS,
                                    penetration_of=meshes)
-    return Sit(scene, rig, contacts, stages, skin)
+    yield Sit(scene, rig, contacts, stages, skin)
+    from rigify_scene import forget_rigify
+    forget_rigify()
 
 
 def _dofs(rig, bones):

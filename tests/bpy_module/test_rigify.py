@@ -21,7 +21,9 @@ def scene(tmp_path_factory):
     rig, hand = rigify_scene.build()
     path = tmp_path_factory.mktemp("rigify") / "rigify_hand.blend"
     bpy.ops.wm.save_as_mainfile(filepath=str(path))
-    return path
+    yield path
+    from rigify_scene import forget_rigify
+    forget_rigify()
 
 
 @pytest.fixture
