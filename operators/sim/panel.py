@@ -77,6 +77,30 @@ class CONTACTEDIT_PT_sim(bpy.types.Panel):
         if STATUS["running"]:
             box.label(text=f"Live: {STATUS['sim_time']:.2f} s", icon="TIME")
         layout.operator("contact_edit.sim_export", text="Export MJCF", icon="EXPORT")
+        _draw_track(layout, s)
+
+
+TRACK_FIELDS = ("samples", "horizon", "replan_ms", "slowdown", "seed", "variant")
+
+
+def _draw_track(layout, s):
+    """Track Motion (ContactMPC): its settings, the button (passing them),
+    the progress of a running job and the last result."""
+    from ..retarget.job import PROGRESS
+    box = layout.box()
+    box.label(text="Track Motion (ContactMPC)")
+    c = box.column(align=True)
+    c.use_property_split = True
+    c.use_property_decorate = False
+    for name in TRACK_FIELDS:
+        c.prop(s, f"track_{name}")
+    op = box.operator("contact_edit.sim_track_motion", text="Track Motion", icon="PLAY")
+    for name in TRACK_FIELDS:
+        setattr(op, name, getattr(s, f"track_{name}"))
+    if PROGRESS["running"] and PROGRESS["operator"] == "contact_edit.sim_track_motion":
+        box.progress(factor=PROGRESS["fraction"], type="BAR", text=f"{PROGRESS['label']}  (Esc: cancel)")
+    elif s.track_last_report:
+        box.label(text=s.track_last_report, icon="INFO")
 
 
 _classes = (CONTACTEDIT_PT_sim,)

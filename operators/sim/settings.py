@@ -73,6 +73,14 @@ def hold_props():
     }
 
 
+def _track_props():
+    """Track Motion's settings (``track.track_props``; panel fields ``track_<name>``)."""
+    from .track import track_props
+    props = track_props()
+    del props["duration"]
+    return props
+
+
 class ContactEditSimSettings(bpy.types.PropertyGroup):
     __annotations__ = {
         **sim_props(), **hold_props(),
@@ -85,6 +93,9 @@ class ContactEditSimSettings(bpy.types.PropertyGroup):
                                   description="Simulated time of a Simulate bake / a batch live run (s)"),
         "last_report": StringProperty(name="Last Hold Test", default="",
                                       description="JSON report of the last hold test (shown in the panel)"),
+        **{f"track_{k}": v for k, v in _track_props().items()},
+        "track_last_report": StringProperty(name="Last Track", default="",
+                                            description="Summary of the last Track Motion (shown in the panel)"),
     }
 
 
