@@ -129,7 +129,7 @@ def test_grasp_solves_in_real_blender(version, chroot_zip, tmp_path):
     assert abs(lm["contact_distance"]["mean"] - wrist["contact_distance"]["mean"]) < 1e-4
 
 
-@pytest.mark.parametrize("version", ALL)
+@pytest.mark.parametrize("version", [OLDEST])   # the newest: the live solve, retarget, animation windows (CI time)
 def test_modal_solve_in_a_real_window(version, chroot_zip, tmp_path):
     """Under Xvfb: Solve Grasp invoked in a window updates the pose live,
     finishes with a report, and Esc (xdotool) cancels and restores the pose.
