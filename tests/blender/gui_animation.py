@@ -24,7 +24,8 @@ import addon_utils
 import bpy
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
-from gui_common import MOD, WAIT, Runner, modal_running, state_path, view3d  # noqa: E402
+from gui_common import (MOD, WAIT, Runner, action_name, fcurves, job, job_sampler, modal_running,  # noqa: E402
+                        pose_state, state_path, view3d)
 
 STATE = state_path("/tmp/ce_gui_anim.json")
 DIR = pathlib.Path(STATE).resolve().parent
@@ -36,27 +37,10 @@ CTX = {"samples": []}
 LONG_RUN = {"warm_iterations": 0}        # a full solve per frame: Esc always lands mid-run
 
 
-def job():
-    import importlib
-    return importlib.import_module(MOD + ".operators.retarget.job").PROGRESS
-
-
 def scene_state():
     arm = bpy.data.objects[RIG]
-    ad = arm.animation_data
     return {"frame": bpy.context.scene.frame_current, "actions": sorted(a.name for a in bpy.data.actions),
-            "rig_action": ad.action.name if ad is not None and ad.action is not None else None,
-            "pose": {pb.name: [round(v, 9) for c in ("location", "rotation_euler", "rotation_quaternion")
-                               for v in getattr(pb, c)] for pb in arm.pose.bones}}
-
-
-def sample():
-    p = job()
-    if p["running"]:
-        rec = [round(time.time() - CTX.get("t0", time.time()), 2), p["label"], p["done"], p["total"], p["ticks"]]
-        s = CTX["samples"]
-        if not s or s[-1][1:4] != rec[1:4]:
-            s.append(rec)
+            "rig_action": action_name(arm), "pose": pose_state(arm)}
 
 
 def setup():
@@ -67,7 +51,7 @@ def setup():
 
 
 R = Runner(STATE, setup, boot_delay=1.0)
-R.watch.append(sample)
+R.watch.append(job_sampler(CTX))
 request, step = R.request, R.step
 
 
@@ -136,13 +120,8 @@ def d_wait():
     ad = arm.animation_data
     act = ad.action if ad is not None else None
     frames = set()
-    if act is not None:
-        if hasattr(act, "layers") and len(act.layers):
-            fcs = [fc for ly in act.layers for st in ly.strips for bag in st.channelbags for fc in bag.fcurves]
-        else:
-            fcs = list(act.fcurves)
-        for fc in fcs:
-            frames |= {round(k.co[0], 3) for k in fc.keyframe_points}
+    for fc in fcurves(act) if act is not None else ():
+        frames |= {round(k.co[0], 3) for k in fc.keyframe_points}
     R.S["records"]["d"] = {"progress": dict(p), "modal": modal_running("solve_frame_range"),
                            "wall_s": time.time() - CTX["t0"], "samples": list(CTX["samples"]),
                            "frame": bpy.context.scene.frame_current, "frame_before": CTX["before"]["frame"],

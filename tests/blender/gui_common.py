@@ -335,3 +335,55 @@ def ring_clearance(p, rings):
         h = float(np.dot(d, nrm))
         out = min(out, float(np.hypot(h, np.linalg.norm(d - h * nrm) - r)))
     return out
+
+
+# ---------------------------------------------------------------- pipeline jobs (retarget, range solve, track)
+def job():
+    """The running JobOperator's progress (operators/retarget/job.py PROGRESS)."""
+    import importlib
+    return importlib.import_module(MOD + ".operators.retarget.job").PROGRESS
+
+
+def job_sampler(ctx):
+    """A Runner.watch function appending [seconds since ctx['t0'], label,
+    done, total, ticks] to ctx['samples'] whenever the job's step changes."""
+    def sample():
+        p = job()
+        if p["running"]:
+            s = ctx["samples"]
+            rec = [round(time.time() - ctx.get("t0", time.time()), 2), p["label"], p["done"], p["total"], p["ticks"]]
+            if not s or s[-1][1:4] != rec[1:4]:
+                s.append(rec)
+    return sample
+
+
+def pose_state(arm):
+    """Every pose bone's location and rotation channels, rounded (a pose
+    compared before and after a job)."""
+    return {pb.name: [round(v, 9) for c in ("location", "rotation_euler", "rotation_quaternion")
+                      for v in getattr(pb, c)] for pb in arm.pose.bones}
+
+
+def action_name(ob):
+    ad = ob.animation_data
+    return ad.action.name if ad is not None and ad.action is not None else None
+
+
+def fcurves(action):
+    """Every F-curve of ``action`` (layered actions in 4.4+, legacy before)."""
+    if hasattr(action, "layers") and len(action.layers):
+        return [fc for layer in action.layers for strip in layer.strips for bag in strip.channelbags
+                for fc in bag.fcurves]
+    return list(getattr(action, "fcurves", ()))
+
+
+def frame_objects(names):
+    """Frame the 3D view on the objects called ``names`` (nothing left selected)."""
+    win, area, region = view3d()
+    with bpy.context.temp_override(window=win, area=area, region=region):
+        for ob in bpy.context.view_layer.objects:
+            ob.select_set(ob.name in names)
+        bpy.ops.view3d.view_selected()
+        for ob in bpy.context.view_layer.objects:
+            ob.select_set(False)
+    bpy.context.view_layer.objects.active = None

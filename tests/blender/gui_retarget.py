@@ -34,7 +34,8 @@ import addon_utils
 import bpy
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
-from gui_common import MOD, WAIT, Runner, modal_running, state_path, view3d  # noqa: E402
+from gui_common import (MOD, WAIT, Runner, action_name, fcurves, frame_objects, job, job_sampler,  # noqa: E402
+                        modal_running, pose_state, state_path, view3d)
 
 STATE = state_path("/tmp/ce_gui_retarget.json")
 DIR = pathlib.Path(STATE).resolve().parent
@@ -46,30 +47,10 @@ CTX = {"samples": []}
 RUN_TIMEOUT_S = 150.0
 
 
-def job():
-    import importlib
-    return importlib.import_module(MOD + ".operators.retarget.job").PROGRESS
-
-
-def pose(arm):
-    return {pb.name: [round(v, 9) for c in ("location", "rotation_euler", "rotation_quaternion")
-                      for v in getattr(pb, c)] for pb in arm.pose.bones}
-
-
 def scene_state():
     arm = bpy.data.objects[RIG]
-    ad = arm.animation_data
     return {"frame": bpy.context.scene.frame_current, "actions": sorted(a.name for a in bpy.data.actions),
-            "rig_action": ad.action.name if ad is not None and ad.action is not None else None,
-            "pose": pose(arm)}
-
-
-def fcurves(action):
-    """Every F-curve of ``action`` (layered actions in 4.4+, legacy before)."""
-    if hasattr(action, "layers") and len(action.layers):
-        return [fc for layer in action.layers for strip in layer.strips for bag in strip.channelbags
-                for fc in bag.fcurves]
-    return list(getattr(action, "fcurves", ()))
+            "rig_action": action_name(arm), "pose": pose_state(arm)}
 
 
 def world_vertices(name):
@@ -92,15 +73,6 @@ def skin_gap_mm():
     import numpy as np
     d = np.linalg.norm(world_vertices(HAND) - world_vertices(SOURCE), axis=1)
     return {"max": float(1e3 * d.max()), "median": float(1e3 * np.median(d))}
-
-
-def sample():
-    p = job()
-    if p["running"]:
-        s = CTX["samples"]
-        rec = [round(time.time() - CTX.get("t0", time.time()), 2), p["label"], p["done"], p["total"], p["ticks"]]
-        if not s or s[-1][1:4] != rec[1:4]:
-            s.append(rec)
 
 
 def sidebar(scroll_pages=0, back_steps=0):
@@ -126,23 +98,11 @@ def sidebar(scroll_pages=0, back_steps=0):
     return getattr(ui, "active_panel_category", None), ui.width
 
 
-def frame_view():
-    """The view on the source hand, the mug and the target hand."""
-    win, area, region = view3d()
-    with bpy.context.temp_override(window=win, area=area, region=region):
-        for ob in bpy.context.view_layer.objects:
-            ob.select_set(ob.name in (SOURCE, "CE_Mug", HAND))
-        bpy.ops.view3d.view_selected()
-        for ob in bpy.context.view_layer.objects:
-            ob.select_set(False)
-    bpy.context.view_layer.objects.active = None
-
-
 def setup():
     s = bpy.context.scene.contact_edit_retarget
     sc = bpy.context.scene
     sc.frame_set(sc.frame_start)                     # (the driver's focus click lands on the timeline)
-    frame_view()
+    frame_objects((SOURCE, "CE_Mug", HAND))                   # the source hand, the mug, the target hand
     view3d()[1].spaces.active.show_region_ui = True  # its tabs exist once it has drawn
     CTX["before"] = scene_state()
     R.S["records"]["setup"] = {
@@ -155,7 +115,7 @@ def setup():
 
 
 R = Runner(STATE, setup, boot_delay=1.0)
-R.watch.append(sample)
+R.watch.append(job_sampler(CTX))
 request, step = R.request, R.step
 
 

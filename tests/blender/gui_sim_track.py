@@ -26,7 +26,8 @@ import addon_utils
 import bpy
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
-from gui_common import MOD, WAIT, Runner, modal_running, state_path, view3d  # noqa: E402
+from gui_common import (MOD, WAIT, Runner, action_name, frame_objects, job, job_sampler, modal_running,  # noqa: E402
+                        pose_state, state_path, view3d)
 
 STATE = state_path("/tmp/ce_gui_sim_track.json")
 DIR = pathlib.Path(STATE).resolve().parent
@@ -40,28 +41,11 @@ SHORT = dict(samples=8, horizon=0.05, replan_ms=20.0, slowdown=2.0, seed=1)
 RUN_TIMEOUT_S = 120.0
 
 
-def job():
-    import importlib
-    return importlib.import_module(MOD + ".operators.retarget.job").PROGRESS
-
-
 def scene_state():
     arm, mug = bpy.data.objects[RIG], bpy.data.objects[MUG]
-    act = lambda ob: ob.animation_data.action.name if ob.animation_data and ob.animation_data.action else None  # noqa
     return {"frame": bpy.context.scene.frame_current, "actions": sorted(a.name for a in bpy.data.actions),
-            "rig_action": act(arm), "mug_action": act(mug),
-            "pose": {pb.name: [round(v, 9) for c in ("location", "rotation_euler", "rotation_quaternion")
-                               for v in getattr(pb, c)] for pb in arm.pose.bones},
+            "rig_action": action_name(arm), "mug_action": action_name(mug), "pose": pose_state(arm),
             "mug": [round(v, 9) for c in ("location", "rotation_euler", "scale") for v in getattr(mug, c)]}
-
-
-def sample():
-    p = job()
-    if p["running"]:
-        s = CTX["samples"]
-        rec = [round(time.time() - CTX.get("t0", time.time()), 2), p["label"], p["done"], p["total"], p["ticks"]]
-        if not s or s[-1][1:4] != rec[1:4]:
-            s.append(rec)
 
 
 def sidebar():
@@ -79,24 +63,12 @@ def sidebar():
     return getattr(ui, "active_panel_category", None)
 
 
-def frame_view():
-    """The view on the target hand and the mug."""
-    win, area, region = view3d()
-    with bpy.context.temp_override(window=win, area=area, region=region):
-        for ob in bpy.context.view_layer.objects:
-            ob.select_set(ob.name in ("CE_Hand", MUG))
-        bpy.ops.view3d.view_selected()
-        for ob in bpy.context.view_layer.objects:
-            ob.select_set(False)
-    bpy.context.view_layer.objects.active = None
-
-
 def setup():
     sc = bpy.context.scene
     s = sc.contact_edit_retarget
     retarget = bpy.ops.contact_edit.retarget_run(use_panel_settings=True)
     sc.frame_set(s.frame_start)
-    frame_view()
+    frame_objects(("CE_Hand", MUG))                           # the target hand and the mug
     view3d()[1].spaces.active.show_region_ui = True
     CTX["before"] = scene_state()
     R.S["records"]["setup"] = {"blender": bpy.app.version_string, "retarget": sorted(retarget),
@@ -104,7 +76,7 @@ def setup():
 
 
 R = Runner(STATE, setup, boot_delay=1.0)
-R.watch.append(sample)
+R.watch.append(job_sampler(CTX))
 request, step = R.request, R.step
 
 
