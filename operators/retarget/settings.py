@@ -8,6 +8,7 @@ from bpy.props import (CollectionProperty, EnumProperty, FloatProperty, IntPrope
                        StringProperty)
 
 from ...solvers.retarget.problem import DEFAULT_WEIGHTS as W
+from ..grasp.settings import _is_armature, _is_mesh   # the pointer polls, one definition
 
 MAX_WEIGHT = 1e6
 
@@ -21,14 +22,6 @@ MARKER_ITEMS = [
     ("POINT", "Point", "The first axis point of each patch: one marker"),
     ("MANY_TO_ONE", "Many to One", "Every target point on the source patch's first axis point"),
 ]
-
-
-def _is_armature(self, obj):
-    return obj.type == "ARMATURE"
-
-
-def _is_mesh(self, obj):
-    return obj.type == "MESH"
 
 
 class ContactEditRetargetChart(bpy.types.PropertyGroup):

@@ -15,6 +15,7 @@ from bpy.props import (BoolProperty, EnumProperty, FloatProperty, PointerPropert
 
 from ...solvers.sim import SimSettings
 from ...solvers.sim.hold import HoldSettings
+from ..grasp.settings import _is_mesh   # the pointer poll, one definition
 
 _D = SimSettings()
 _H = HoldSettings()
@@ -25,9 +26,6 @@ CONDIM_ITEMS = [("1", "1 (frictionless)", "Normal force only"),
                 ("6", "6 (+ rolling)", "Sliding, torsional and rolling friction")]
 CONE_ITEMS = [("elliptic", "Elliptic", "Elliptic friction cones (default: grasps hold better)"),
               ("pyramidal", "Pyramidal", "Pyramidal friction cones (faster, looser)")]
-
-def _is_mesh(self, obj):
-    return obj.type == "MESH"
 
 
 def sim_props():
