@@ -37,22 +37,10 @@ def retarget_file(registered, tmp_path_factory):
     """The retargeting scene (36 frames) with the identity annotations of
     the generating hand, its Retarget panel set up, saved."""
     from assets import retarget_scene
-    from contact_edit_ext.operators.retarget import annotations as ann
-    from contact_edit_ext.operators.retarget.annotate_ops import pair_by_name
+    import retarget_demo                    # scripts/ (on the path: tests/conftest.py)
     d = tmp_path_factory.mktemp("cli_retarget")
     sc = retarget_scene.build(d, n_frames=36, n_control=18, targets=False, save=False)
-    ob = bpy.data.objects
-    hand, arm, src = ob[sc.objects["same_hand"]], ob[sc.objects["same_rig"]], ob[sc.objects["source"]]
-    fingers = ann.annotate_from_bones(hand, arm)
-    ann.bone_markers(hand, arm, per_bone=8)
-    ann.copy_by_topology(hand, src, groups=["markers"] + [f"{k} {f}" for f in fingers for k in ("tip", "knuckle")])
-    s = bpy.context.scene.contact_edit_retarget
-    s.source, s.object, s.table = src, ob[sc.objects["object"]], ob[sc.objects["table"]]
-    s.target_rig, s.target_hand = arm, hand
-    pair_by_name(s)
-    m = s.markers.add()
-    m.source_patch = m.target_patch = "markers"
-    m.weight = 1000.0
+    retarget_demo.annotate(sc)              # identity charts and markers, dense markers, the panel filled in
     path = d / "retarget.blend"
     bpy.ops.wm.save_as_mainfile(filepath=str(path))
     return path, sc

@@ -27,29 +27,17 @@ FAST = dict(samples=8, horizon=0.05, replan_ms=20.0, slowdown=2.0)
 @pytest.fixture(scope="module")
 def scene(registered, tmp_path_factory):
     from assets import retarget_scene
-    from contact_edit_ext.operators.retarget import annotations as ann
-    from contact_edit_ext.operators.retarget.annotate_ops import pair_by_name
+    import retarget_demo                    # scripts/ (on the path: tests/conftest.py)
     d = tmp_path_factory.mktemp("sim_track")
     sc = retarget_scene.build(d, n_frames=36, n_control=18, targets=False, save=False)
-    ob = bpy.data.objects
-    hand, arm, src = ob[sc.objects["same_hand"]], ob[sc.objects["same_rig"]], ob[sc.objects["source"]]
-    fingers = ann.annotate_from_bones(hand, arm)
-    ann.bone_markers(hand, arm, per_bone=8)
-    ann.copy_by_topology(hand, src, groups=["markers"] + [f"{k} {f}" for f in fingers for k in ("tip", "knuckle")])
-    s = bpy.context.scene.contact_edit_retarget
-    s.source, s.object, s.table = src, ob[sc.objects["object"]], ob[sc.objects["table"]]
-    s.target_rig, s.target_hand = arm, hand
-    pair_by_name(s)
-    m = s.markers.add()
-    m.source_patch = m.target_patch = "markers"
-    m.weight = 1000.0
+    s = retarget_demo.annotate(sc)          # identity charts and markers, dense markers, the panel filled in
     s.frame_start, s.frame_end = FRAMES
     s.result_path = str(d / "result.npz")
     assert bpy.ops.contact_edit.retarget_run(n_control=6, rounds=2, measure_every=10,
                                              report_path=str(d / "retarget.json")) == {"FINISHED"}
     mug = s.object
     channels = {c: tuple(getattr(mug, c)) for c in ("location", "rotation_euler", "rotation_quaternion", "scale")}
-    return NS(sc=sc, arm=arm, hand=hand, mug=mug, dir=d, result_path=s.result_path, mug_channels=channels)
+    return NS(sc=sc, arm=s.target_rig, hand=s.target_hand, mug=mug, dir=d, result_path=s.result_path, mug_channels=channels)
 
 
 def _track(tmp_path, name="track", **kw):
