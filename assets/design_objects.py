@@ -115,7 +115,8 @@ LEMON_PINCH = {
     "ring tip": ((0.022, 0.024, 0.036), (0.022, 0.024, 0.026)),
 }
 
-# task -> {patch: anchor} (OBJECT_ANCHORS form); the box's are the default box's
+# task -> {patch: anchor} (OBJECT_ANCHORS form); the box is the default box: its anchors are
+# assets/contacts.OBJECT_ANCHORS' (no refinement rounds, nothing committed here)
 # BEGIN TASK_ANCHORS (written by assets/design_objects.py --refine --write)
 TASK_ANCHORS = {
     "CE_Bowl": {
@@ -129,18 +130,6 @@ TASK_ANCHORS = {
         "middle middle": (281.7, 0.0485, 7.9, -0.0015),
         "ring middle": (279.8, 0.0272, 7.5, -0.0014),
         "little middle": (265.0, 0.0070, 9.6, -0.0012),
-    },
-    "CE_Box": {
-        "palm": (189.2, 0.0309, 33.3, 0.0089),
-        "thumb tip": (72.6, 0.0644, -10.8, -0.0062),
-        "index tip": (349.8, 0.0753, 12.9, -0.0015),
-        "middle tip": (10.2, 0.0554, 12.8, -0.0014),
-        "ring tip": (358.2, 0.0379, 13.0, -0.0011),
-        "little tip": (334.6, 0.0203, 11.6, -0.0007),
-        "index middle": (313.8, 0.0785, 12.2, -0.0011),
-        "middle middle": (324.0, 0.0599, 13.2, -0.0014),
-        "ring middle": (317.7, 0.0411, 11.8, -0.0010),
-        "little middle": (301.7, 0.0219, 12.3, -0.0005),
     },
     "CE_Lemon": {
         "thumb tip": ((-0.0003, -0.0265, 0.0321), (-0.0057, -0.0244, 0.0255)),
@@ -269,8 +258,11 @@ def _refine(names, rounds, write):
     rig = bridge.rig_from_blender(arm, hand_obj)
     out = {k: dict(v) for k, v in (TASK_ANCHORS or {}).items()}      # the other tasks' committed anchors stay
     for name in names:
-        _, mesh = build_task(bpy, core, name)
         n = ROUNDS[name] if rounds is None else rounds
+        if n == 0:                          # the designed anchors stand (the box: the default box's)
+            out.pop(name, None)
+            continue
+        _, mesh = build_task(bpy, core, name)
         out[name], _ = refine_anchors.refine(rig, hand, mesh, name, PLACEMENT[name], designed_anchors(name), n)
     src = refine_anchors.table(out).replace("OBJECT_ANCHORS", "TASK_ANCHORS")
     print(src)
