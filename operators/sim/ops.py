@@ -45,8 +45,11 @@ def read(context, op):
 
 
 def model_summary(r, build_s):
-    """sim_build's report: model counts, masses, contacts and penetration at
-    the posed grasp (after ``mj_forward``)."""
+    """sim_build's report: where the model came from (``model``: 'rig', the
+    generic builder, or 'robot file', an imported hand with coupled joints),
+    model counts, masses, contacts and penetration at the posed grasp (after
+    ``mj_forward``)."""
+    from ...solvers.robot.sim import RobotSimScene
     sim = r.sim
     m = sim.model
     d = mujoco.MjData(m)
@@ -58,7 +61,9 @@ def model_summary(r, build_s):
     hulls = [n for n in names if n.startswith("hull.")]
     return {
         "armature": r.arm.name, "hand": r.hand.name, "object": r.target,
+        "model": "robot file" if isinstance(sim, RobotSimScene) else "rig",
         "bodies": int(m.nbody), "joints": int(m.njnt), "dofs": int(r.rig.n_dofs), "actuators": int(m.nu),
+        "equality_constraints": int(m.neq),
         "geoms": int(m.ngeom), "hand_hulls": len(hulls),
         "bodies_with_hulls": len({int(m.geom_bodyid[m.geom(n).id]) for n in hulls} & hand_bodies),
         "mass_kg": {n: float(m.body_subtreemass[b]) for n, b in sim.object_body.items()}

@@ -201,8 +201,11 @@ def sim_object(ob, density=None, static=False):
 def read_scene(context, armature="", hand="", target="", settings=None, table=None):
     """Read the hand, the held object (and a table) from Blender and build
     the MuJoCo scene (``settings``: ``solvers.sim.SimSettings``; ``table``:
-    a box mesh object simulated as a fixed body, or None).  Raises
-    ContactEditError with what to change."""
+    a box mesh object simulated as a fixed body, or None): an imported
+    robot hand with coupled joints from the file it was imported from
+    (``operators.robots.sim.robot_scene_for``: its joints, equality
+    constraints and collision geoms exactly), any other rig by the generic
+    builder.  Raises ContactEditError with what to change."""
     from ...solvers.sim import build_scene
     arm, hand_obj = gs.resolve(context, armature, hand)
     rig = gs.rig_of(arm, hand_obj)
@@ -218,7 +221,9 @@ def read_scene(context, armature="", hand="", target="", settings=None, table=No
             raise ContactEditError(f"{obj.name} cannot be both the held object and the table")
         objects.append(sim_object(table, static=True))
     theta = bridge.get_pose(arm, rig)
-    sim = build_scene(rig, theta, objects, settings)
+    from ..robots.sim import robot_scene_for
+    # an imported hand with coupled joints (mimic, closed loops) is simulated from its own file
+    sim = robot_scene_for(arm, rig, theta, objects, settings) or build_scene(rig, theta, objects, settings)
     read = SceneRead(arm=arm, hand=hand_obj, rig=rig, theta=theta, target=obj.name,
                      objects={obj.name: obj}, sim=sim)
     X0 = pose_matrix(sim.data.qpos[sim.object_qpos[obj.name]:][:7])

@@ -223,3 +223,39 @@ def wrapper_points_near(rig, p, n=5):
     C = rig.wrapper_V[rig.faces].mean(axis=1)
     f = np.argsort(np.linalg.norm(C - p, axis=1))[:n]
     return f, np.full((n, 3), 1 / 3)
+
+
+def test_the_preview_simulates_a_coupled_hand_from_its_file(registered, tmp_path):
+    """MuJoCo Preview on an imported hand with a coupling (the toy's URDF
+    mimic): sim_build reads the scene from the robot file (its own joints,
+    links and the mimic's joint equality exactly; the generic builder would
+    tie a driven channel by the rig's fitted polynomial and hull the links),
+    as the hold tests above do; the posed driven joint sits where the mimic
+    puts it and the equality holds."""
+    import json
+    import mujoco
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    from contact_edit_ext.operators.robots.importer import import_robot_hand
+    from contact_edit_ext.operators.sim import scene as sim_scene_mod
+    rep = import_robot_hand(bpy.context, str(TOY), wrapper_voxel=VOXEL)
+    arm, wrapper = bpy.data.objects[rep["armature"]], bpy.data.objects[rep["wrapper"]]
+    rig = rig_of(arm, wrapper)
+    th = rig.rest_theta.copy()
+    th[rig.dof_names().index("a.rot.X")] = 0.5
+    bridge.set_pose(arm, rig, th)
+    bpy.ops.mesh.primitive_cube_add(size=0.012, location=(0.0, 0.0, 0.07))
+    cube = bpy.context.active_object
+    path = tmp_path / "build.json"
+    assert bpy.ops.contact_edit.sim_build(armature=arm.name, hand=wrapper.name, target=cube.name,
+                                          report_path=str(path)) == {"FINISHED"}
+    out = json.loads(path.read_text())
+    assert out["model"] == "robot file" and out["equality_constraints"] >= 1
+    assert out["object"] == cube.name and out["dofs"] == rig.n_dofs
+    read = sim_scene_mod.read_scene(bpy.context, arm.name, wrapper.name, cube.name)
+    m, d = read.sim.model, read.sim.data
+    jb = m.joint([m.joint(i).name for i in range(m.njnt) if m.joint(i).name.endswith("jb")][0])
+    ja = m.joint([m.joint(i).name for i in range(m.njnt) if m.joint(i).name.endswith("ja")][0])
+    assert d.qpos[ja.qposadr[0]] == pytest.approx(0.5, abs=1e-6)
+    assert d.qpos[jb.qposadr[0]] == pytest.approx(0.1 - 0.5, abs=1e-6)      # the mimic, not welded at 0
+    mujoco.mj_forward(m, d)
+    assert float(np.abs(d.efc_pos[d.efc_type == mujoco.mjtConstraint.mjCNSTR_EQUALITY]).max(initial=0.0)) < 1e-6
