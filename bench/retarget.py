@@ -167,14 +167,17 @@ TIPS = ["tip thumb", "tip index", "tip middle", "tip ring"]     # thumb first (D
 PALM = "knuckle middle"
 
 
-def targets_comparison(images=None, n_frames=48, n_control=18, fps=30.0, every=4, rounds=3):
+def targets_comparison(images=None, n_frames=48, n_control=18, fps=30.0, every=4, rounds=3,
+                       scales=("explicit", "auto")):
     """Ours vs fingertip IK vs DexPilot vs the authors' setup on the two
     different targets (the test data of tests/bpy_module/test_retarget_targets.py):
     ``retarget_run`` EXEC, then the baselines from our fitted root with our
     refinement and fit, the authors' per-frame solve (LD_MMA) from our
-    pass-1 root, each measured on our transferred contacts.  Writes
-    ``retarget_<target>.png`` plots into ``images`` when given.  Returns
-    {target: {method: summary}}."""
+    pass-1 root, each measured on our transferred contacts; once per chart
+    chart-scale mode in ``scales`` (the panel's Chart Scales: 'explicit' =
+    lambda = 1, 'auto' = ``annotate.auto_scales``).  Writes
+    ``retarget_<target>[_auto].png`` plots into ``images`` when given.
+    Returns {"<target>, <mode>": {method: summary}}."""
     import tempfile
     import bpy
     import contact_edit_ext
@@ -193,11 +196,14 @@ def targets_comparison(images=None, n_frames=48, n_control=18, fps=30.0, every=4
     ann.copy_by_topology(hand, src, groups=[f"{k} {f}" for f in fingers for k in ("tip", "knuckle")])
     out = {}
     for role in ("variant", "robot"):
+        ann.annotate_from_bones(ob[sc.objects[f"{role}_hand"]], ob[sc.objects[f"{role}_rig"]])
+    for mode, role in ((m, r) for m in scales for r in ("variant", "robot")):
+        key = f"{role}, {'auto scales' if mode == 'auto' else 'λ = 1'}"
         rig_ob, skin_ob = ob[sc.objects[f"{role}_rig"]], ob[sc.objects[f"{role}_hand"]]
-        ann.annotate_from_bones(skin_ob, rig_ob)
         s = bpy.context.scene.contact_edit_retarget
         s.source, s.object, s.table, s.target_rig, s.target_hand = src, ob[sc.objects["object"]], \
             ob[sc.objects["table"]], rig_ob, skin_ob
+        s.chart_scales = mode.upper()                     # the panel's Chart Scales
         pair_by_name(s)
         rep_path = pathlib.Path(tempfile.mkdtemp()) / "run.json"
         t0 = time.perf_counter()
@@ -220,17 +226,20 @@ def targets_comparison(images=None, n_frames=48, n_control=18, fps=30.0, every=4
         auth = passes.run_frames(prob, np.arange(F), res.theta_root, res.theta_root, method="authors")
         t_auth = (time.perf_counter() - t0) / F
         curves["authors' setup (per frame, unsmoothed)"] = auth.thetas
-        out[role] = {}
+        out[key] = {}
         per = {}
         for name, th in curves.items():
             viol = (refine.acceleration(th, prob.fps, kinds) > 500.0).sum(axis=1)
             m = metrics.retarget_metrics(rig, th, prob, seq, violations=viol, every=every, self_intersection=False)
-            out[role][name] = m.summary
+            out[key][name] = m.summary
             per[name] = m.per_frame
-        out[role]["_run_s"], out[role]["_authors_ms"] = t_run, t_auth * 1e3
-        out[role]["_pass2_ms"] = json.loads(rep_path.read_text())["solve"]["pass2_per_frame_ms"]
+        rep = json.loads(rep_path.read_text())
+        out[key]["_run_s"], out[key]["_authors_ms"] = t_run, t_auth * 1e3
+        out[key]["_pass2_ms"] = rep["solve"]["pass2_per_frame_ms"]
+        out[key]["_scales"] = {k: (round(v["radial_scale"], 3), round(v["axis_scale"], 3))
+                               for k, v in rep["transfer"]["per_chart"].items()}
         if images:
-            _plot(pathlib.Path(images) / f"retarget_{role}.png", role, per, every)
+            _plot(pathlib.Path(images) / f"retarget_{role}{'_auto' if mode == 'auto' else ''}.png", key, per, every)
     return out
 
 

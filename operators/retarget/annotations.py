@@ -72,7 +72,7 @@ def atlas_from_settings(context, s, source_mesh=None, moved=None):
         tp = read(s.target_hand, _item(s.target_hand, c.target_patch, "target")) if c.target_patch else None
         charts.append(Chart(moved(sp.axis), None if tp is None else tp.axis, c.radial_scale, c.axis_scale,
                             name=c.source_patch))
-    return Atlas(source_mesh, tgt, charts, radius=s.chart_radius)
+    return Atlas(source_mesh, tgt, charts, radius=s.chart_radius, scales=s.chart_scales.lower())
 
 
 def _has_patch(obj, name):

@@ -14,7 +14,7 @@ Schema (``kind`` 'contact_edit.retarget_annotations', ``schema`` 1)::
      "target": {... the same ...},
      "charts": [{"source_patch", "target_patch", "radial_scale", "axis_scale"}],
      "markers": [{"source_patch", "target_patch", "mode", "weight"}],
-     "chart_radius": metres}
+     "chart_radius": metres, "chart_scales": "EXPLICIT" | "AUTO" (missing: EXPLICIT)}
 """
 from ...contact_edit.errors import ContactEditError
 from ..bridge.surfaces import surface
@@ -60,7 +60,7 @@ def save(s, name):
                         "radial_scale": c.radial_scale, "axis_scale": c.axis_scale} for c in s.charts],
             "markers": [{"source_patch": m.source_patch, "target_patch": m.target_patch, "mode": m.mode,
                          "weight": m.weight} for m in s.markers],
-            "chart_radius": s.chart_radius}
+            "chart_radius": s.chart_radius, "chart_scales": s.chart_scales}
     return library.write(name, data)
 
 
@@ -109,6 +109,9 @@ def apply(s, name):
     if s.source is None or s.target_hand is None:
         raise ContactEditError("Choose the source hand and the target skin first")
     data = _load(name)
+    if data.get("chart_scales", "EXPLICIT") not in ("EXPLICIT", "AUTO"):
+        raise ContactEditError(f"Preset {name!r}: chart_scales must be EXPLICIT or AUTO, "
+                               f"got {data['chart_scales']!r}")
     src = _build(s.source, data["source"], "source")            # everything built first
     tgt = _build(s.target_hand, data["target"], "target")
     _store(s.source, src, data["source"]["groups"])
@@ -124,4 +127,5 @@ def apply(s, name):
         it.source_patch, it.target_patch, it.mode, it.weight = (m["source_patch"], m["target_patch"], m["mode"],
                                                                  m["weight"])
     s.chart_radius = data.get("chart_radius", s.chart_radius)
+    s.chart_scales = data.get("chart_scales", "EXPLICIT")
     return len(src) + len(tgt)

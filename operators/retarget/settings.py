@@ -65,6 +65,12 @@ def pipeline_props():
                                      description="Intersections are measured on every n-th frame"),
         "chart_radius": FloatProperty(name="Chart Radius", default=0.02, min=1e-5, max=10.0, subtype="DISTANCE",
                                       description="Contacts farther than this from their axis point are dropped"),
+        "chart_scales": EnumProperty(
+            name="Chart Scales", default="EXPLICIT",
+            items=[("EXPLICIT", "Explicit", "Each chart's Radial and Axis Scale as they are"),
+                   ("AUTO", "Automatic", "From the paired axes' lengths and girths (isometric, shrunk where the "
+                                         "target is smaller); each chart's scales multiply them")],
+            description="Where the charts' radial and axial scales come from"),
         "reference_frame": IntProperty(name="Reference Frame", default=-1, min=-1, max=1048574,
                                        description="Frame whose source shape the atlas is built on "
                                                    "(-1: the mesh data itself)"),

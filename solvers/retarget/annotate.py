@@ -14,6 +14,10 @@ Input: the skin as a :class:`SurfaceMesh` (rest pose or any pose: the
 results are surface points), and per finger the chain of bone segments as
 world positions (heads (k,3), tails (k,3)) and palm directions (k,3), in
 the mesh's frame and units (metres).
+
+The charts' scales lambda_s, lambda_a can also come from the annotation:
+:func:`auto_scales` (the atlas's ``scales='auto'``) derives them from the
+paired axes' geodesic lengths and the girths around them.
 """
 from dataclasses import dataclass
 
@@ -111,3 +115,105 @@ def hand_annotations(mesh, fingers, palm=None):
     if not mf:
         raise ContactEditError("No fingers to annotate")
     return axes, (np.concatenate(mf), np.vstack(mb), names)
+
+
+# ---------------------------------------------------------------- automatic chart scales (6.2.3)
+SCALE_MODES = ("auto", "explicit")
+SECTION_RANGE = (0.4, 0.9)        # fractions of an axis's arc length where its girth is sampled: the free
+                                  # part of a finger (nearer the base a section runs into the palm and
+                                  # depends on the pose: the same hand in two poses differed by 9 % at the
+                                  # thumb over 0.15-0.85, by < 0.1 % here; the tip's cap is left out)
+SECTION_SAMPLES = 9               # girth samples per axis, at most
+
+
+@dataclass
+class ChartScales:
+    """The automatic lambda_s (``radial``) and lambda_a (``axial``) of one
+    chart and what they come from: the axes' geodesic lengths and the
+    median girths (perimeter of the cross-section perpendicular to the axis,
+    over ``SECTION_RANGE`` of its length), in mesh units (metres)."""
+    radial: float
+    axial: float
+    source_length: float
+    target_length: float
+    source_girth: float
+    target_girth: float
+
+    def to_dict(self):
+        return {k: float(getattr(self, k)) for k in self.__dataclass_fields__}
+
+
+def section_perimeter(mesh, face, point, normal):
+    """Length (mesh units) of the closed cross-section of ``mesh`` by the
+    plane through ``point`` with ``normal`` that passes through ``face``:
+    the connected part of the cut (faces joined across cut edges), so the
+    other fingers the plane also cuts do not count.  NaN when the plane
+    misses ``face``."""
+    V, F = mesh.V, mesh.F
+    n = np.asarray(normal, float) / np.linalg.norm(normal)
+    s = (V - np.asarray(point, float)) @ n
+    pos = s[F] >= 0.0                                          # (m,3)
+    cut = pos.any(axis=1) & ~pos.all(axis=1)
+    if not cut[face]:
+        return float("nan")
+    # the two cut edges of every cut face: edge c runs F[f,c] -> F[f,c+1]
+    ec = pos != np.roll(pos, -1, axis=1)                       # (m,3) edge c changes sign
+    fi = np.flatnonzero(cut)
+    e = ec[fi]
+    a, b = F[fi[:, None], np.arange(3)], F[fi[:, None], (np.arange(3) + 1) % 3]
+    t = s[a] / np.where(e, s[a] - s[b], 1.0)
+    P = V[a] + t[..., None] * (V[b] - V[a])                    # (k,3,3) crossing points (valid where e)
+    c0, c1 = np.argmax(e, axis=1), 2 - np.argmax(e[:, ::-1], axis=1)
+    r = np.arange(len(fi))
+    seg = np.linalg.norm(P[r, c0] - P[r, c1], axis=1)
+    # faces joined across their cut edges: the cut's connected pieces
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    local = np.full(mesh.n_faces, -1, np.int64)
+    local[fi] = r
+    opp = mesh.opp.reshape(-1, 3)[fi]
+    nb = np.where(e & (opp >= 0), local[np.maximum(opp, 0) // 3], -1)
+    i, j = np.nonzero(nb >= 0)
+    g = coo_matrix((np.ones(len(i)), (i, nb[i, j])), shape=(len(fi), len(fi)))
+    lab = connected_components(g, directed=False)[1]
+    return float(seg[lab == lab[local[face]]].sum())
+
+
+def axis_girth(axis):
+    """Median cross-section perimeter (mesh units) along the middle of
+    ``axis`` (``SECTION_RANGE`` of its arc length), the plane perpendicular
+    to the axis direction at its walked points."""
+    st = axis.walk()
+    arc = np.concatenate([[0.0], np.cumsum(axis.lengths)])
+    frac = arc / max(arc[-1], 1e-300)
+    idx = np.flatnonzero((frac >= SECTION_RANGE[0]) & (frac <= SECTION_RANGE[1]))
+    if len(idx) < 3:                        # a coarse axis: sample its own inner points anyway
+        idx = np.arange(1, max(st.count - 1, 2)) if st.count > 2 else np.arange(st.count)
+    idx = idx[np.unique(np.linspace(0, len(idx) - 1, min(SECTION_SAMPLES, len(idx))).round().astype(int))]
+    P = axis.mesh.positions(st.faces[idx], st.bary[idx])
+    g = np.array([section_perimeter(axis.mesh, int(f), p, d) for f, p, d in zip(st.faces[idx], P, st.dirs[idx])])
+    g = g[np.isfinite(g) & (g > 0)]
+    if not len(g):
+        raise ContactEditError("Cannot measure the girth around an axis: is it drawn on the skin's surface?")
+    return float(np.median(g))
+
+
+def auto_scales(source_axis, target_axis):
+    """The automatic lambda_s, lambda_a of a chart (one rule for every hand
+    pair, no tuning): the transfer is isometric - a contact keeps its
+    geodesic distance from the axis base (lambda_a) and from the axis
+    (lambda_s), as it must to lie on the same object - except where the
+    target is smaller, where it is shrunk with the target:
+
+        lambda_a = min(1, L_source / L_target)   (the atlas walks the target
+                   axis at the source's arc-length *fractions*: this ratio
+                   turns them back into the source's arc lengths)
+        lambda_s = min(1, G_target / G_source)
+
+    with L the axes' geodesic lengths and G the median girths around them
+    (:func:`axis_girth`).  Returns a :class:`ChartScales`."""
+    Ls, Lt = float(np.sum(source_axis.lengths)), float(np.sum(target_axis.lengths))
+    if not (Ls > 0 and Lt > 0):
+        raise ContactEditError("An axis of zero length cannot be scaled: redraw it")
+    Gs, Gt = axis_girth(source_axis), axis_girth(target_axis)
+    return ChartScales(min(1.0, Gt / Gs), min(1.0, Ls / Lt), Ls, Lt, Gs, Gt)

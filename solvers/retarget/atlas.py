@@ -14,6 +14,9 @@ On the target, landmark k of a chart is the point at the same fraction of
 arc length along the target axis walked with ``axis_scale`` (lambda_a), with
 the target axis's direction there as reference, and the contact is traced as
 exp(radial_scale * r, theta) (lambda_s; no mirroring: hand to hand).
+With ``scales='auto'`` the lambdas come from the annotation itself
+(``annotate.auto_scales``: the axes' lengths and girths), times the
+charts' own values.
 
 Finding the closest landmark: heat-method distances on the source mesh
 (one prefactored solver: one multi-source solve per chart, one solve per
@@ -42,10 +45,12 @@ from ...contact_edit.embedding import MISS_H
 from ...contact_edit.errors import ContactEditError
 from ...contact_edit.geodesics import RETRY_H, _retry_misses, shoot, trace
 from ...contact_edit.mesh import SurfaceMesh
+from .annotate import SCALE_MODES, auto_scales
 
 SCHEMA_VERSION = 1
 KIND = "retarget_atlas"
 DEFAULT_RADIUS = 0.02          # metres: the authors drop contacts farther than 2 cm from their landmark
+DEFAULT_SCALES = "explicit"    # 'explicit': each chart's lambdas; 'auto': annotate.auto_scales x them (see Atlas)
 REASONS = ("radius", "empty chart", "boundary", "missed")
 SEED_SPACING = 3.0              # h between the seed landmarks of the heat tables
 DESCENT_STEPS = 12             # shots along an axis toward the foot of a point, at most
@@ -176,9 +181,17 @@ class Atlas:
     reference frame) and ``target_mesh``; ``radius`` (mesh units, default
     0.02 = 2 cm) drops contacts farther than that from their landmark.  Any
     two meshes work: an atlas between two objects substitutes the object
-    (thesis 6.3.1)."""
+    (thesis 6.3.1).
 
-    def __init__(self, source_mesh, target_mesh, charts, radius=DEFAULT_RADIUS):
+    ``scales`` (default ``DEFAULT_SCALES``): 'explicit' uses each chart's
+    ``radial_scale``/``axis_scale`` as lambda_s/lambda_a; 'auto' multiplies
+    them (then correction factors, 1 = none) by the automatic scales of
+    ``annotate.auto_scales`` (isometric transfer, shrunk where the target is
+    smaller).  The lambdas used are ``lambdas`` (C, 2): (lambda_s, lambda_a)
+    per chart; ``auto`` the per-chart ``annotate.ChartScales`` (None where
+    explicit or empty)."""
+
+    def __init__(self, source_mesh, target_mesh, charts, radius=DEFAULT_RADIUS, scales=None):
         for nm, m in (("source_mesh", source_mesh), ("target_mesh", target_mesh)):
             if not isinstance(m, SurfaceMesh):
                 raise ContactEditError(f"{nm} must be a SurfaceMesh, got {type(m).__name__}")
@@ -199,6 +212,8 @@ class Atlas:
                                      args.scale(f"axis_scale of chart {name!r}", c.axis_scale), name, rad))
         if len({c.name for c in self.charts}) != len(self.charts):
             raise ContactEditError("Chart names must be different from each other")
+        self.scales = args.choice("scales", DEFAULT_SCALES if scales is None else scales, SCALE_MODES)
+        self._scale_charts()
         self._reach = max([self.radius] + [c.radius for c in self.charts if c.radius is not None])
         self._lm = self._landmarks()
         self._lv = source_mesh.nearest_vertices(self._lm.faces, self._lm.bary)
@@ -207,6 +222,14 @@ class Atlas:
         self._heat_tables()
 
     # ------------------------------------------------------------ build
+    def _scale_charts(self):
+        """``lambdas`` (C, 2) and ``auto`` (see the class docstring)."""
+        self.auto = [auto_scales(c.source_axis, c.target_axis) if self.scales == "auto" and
+                     c.target_axis is not None else None for c in self.charts]
+        self.lambdas = np.array([[c.radial_scale * (1.0 if a is None else a.radial),
+                                  c.axis_scale * (1.0 if a is None else a.axial)]
+                                 for c, a in zip(self.charts, self.auto)])
+
     def _landmarks(self):
         rows, tgt = [], []
         for c, ch in enumerate(self.charts):
@@ -218,7 +241,7 @@ class Atlas:
             tgt.append((np.full(st.count, -1), np.full((st.count, 3), np.nan), np.full((st.count, 3), np.nan))
                        if ch.target_axis is None else
                        _target_landmarks(self.target_mesh, ch.target_axis, arc / max(arc[-1], 1e-300),
-                                         ch.axis_scale, ch.name))
+                                         self.lambdas[c, 1], ch.name))
         cols = [np.concatenate(x) for x in zip(*rows)]
         offsets = np.concatenate([[0], np.cumsum([len(r[0]) for r in rows])])
         return _Landmarks(*cols, offsets, tuple(np.concatenate(x) for x in zip(*tgt)))
@@ -425,7 +448,7 @@ class Atlas:
         if len(go):
             c, T = a.chart[go], self._lm.target
             lf, lb, ld = (x[a.landmark[go]] for x in T)
-            scale = np.array([x.radial_scale for x in self.charts])[c]
+            scale = self.lambdas[c, 0]
             f0, b0, d0 = tangent.rotate(self.target_mesh, lf, lb, ld, a.theta[go])
             res = trace(self.target_mesh, f0, b0, d0, scale * a.r[go])
             zero = a.r[go] <= 0
@@ -449,9 +472,11 @@ class Atlas:
         for c, ch in enumerate(self.charts):
             m = chart == c
             per[ch.name] = {"kept": int((m & (reason == "")).sum()),
-                            **{r: int((m & (reason == r)).sum()) for r in REASONS}}
+                            **{r: int((m & (reason == r)).sum()) for r in REASONS},
+                            "radial_scale": float(self.lambdas[c, 0]), "axis_scale": float(self.lambdas[c, 1])}
         counts["per_chart"] = per
         counts["no_chart"] = int((chart < 0).sum())
+        counts["scales"] = self.scales
         return counts
 
     # ------------------------------------------------------------ persistence
@@ -466,13 +491,13 @@ class Atlas:
 
     def to_dict(self):
         """JSON-safe dict, schema 1: ``{"schema": 1, "kind": "retarget_atlas",
-        "radius": m, "source_mesh": fingerprint, "target_mesh": fingerprint,
-        "charts": [{"name", "source_axis": Axis.to_dict(), "target_axis":
+        "radius": m, "scales": 'auto' | 'explicit' (missing: 'explicit'),
+        "source_mesh": fingerprint, "target_mesh": fingerprint, "charts": [{"name", "source_axis": Axis.to_dict(), "target_axis":
         Axis.to_dict() or None, "radial_scale", "axis_scale", "radius": m or
         None}]}`` - the annotation only; landmarks and heat tables are
         rebuilt by :meth:`from_dict` (~1 s on a 24k-face hand)."""
         return {
-            "schema": SCHEMA_VERSION, "kind": KIND, "radius": self.radius,
+            "schema": SCHEMA_VERSION, "kind": KIND, "radius": self.radius, "scales": self.scales,
             "source_mesh": self.source_mesh.fingerprint, "target_mesh": self.target_mesh.fingerprint,
             "charts": [{"name": c.name, "source_axis": c.source_axis.to_dict(),
                         "target_axis": None if c.target_axis is None else c.target_axis.to_dict(),
@@ -501,4 +526,4 @@ class Atlas:
                       for c in d["charts"]]
         except (KeyError, TypeError, ValueError) as e:
             raise ContactEditError(f"The saved atlas is damaged ({type(e).__name__}: {e})") from None
-        return cls(source_mesh, target_mesh, charts, d["radius"])
+        return cls(source_mesh, target_mesh, charts, d["radius"], d.get("scales", "explicit"))

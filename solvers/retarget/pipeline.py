@@ -121,14 +121,15 @@ def transfer_contacts(atlas, source_contacts):
         out.object_local.append(ol[sel])
         out.object_normals_local.append(on[sel])
     out.counts = {"source": int(len(faces)), "kept": int(kept.sum()),
-                  **{str(k): (int(v) if np.isscalar(v) else v) for k, v in dict(tr.counts).items()}}
+                  **{str(k): (int(v) if isinstance(v, (int, np.integer)) else v) for k, v in dict(tr.counts).items()}}
     out.time = time.perf_counter() - t0
     return out
 
 
 def build_problem(seq, rig, transferred, markers, weights=None, table_vertices=None, length_unit=0.01):
-    """The Eq. 6.3 problem of every frame (``problem.RetargetProblem``)."""
-    from .problem import FrameContacts, RetargetProblem
+    """The Eq. 6.3 problem of every frame (``problem.RetargetProblem``),
+    with the source's object as the solid of the penetration term."""
+    from .problem import FrameContacts, RetargetProblem, ObjectMotion
     contacts = []
     for f in range(seq.n_frames):
         M = seq.object_matrices[f]
@@ -143,7 +144,8 @@ def build_problem(seq, rig, transferred, markers, weights=None, table_vertices=N
     return RetargetProblem(rig=rig, fps=seq.fps, marker_faces=markers.target_faces,
                            marker_bary=markers.target_bary, marker_xyz=markers.source_world(seq),
                            marker_weights=markers.weights, contacts=contacts, table=table,
-                           table_vertices=table_vertices, weights=weights, length_unit=length_unit)
+                           table_vertices=table_vertices, weights=weights, length_unit=length_unit,
+                           solid=ObjectMotion(seq.object_vertices, seq.object_faces, seq.object_matrices))
 
 
 @dataclass

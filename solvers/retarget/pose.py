@@ -12,6 +12,9 @@ as squared residuals with their analytic Jacobian (from the rig's
 * contacts Gamma_C: sqrt(w) (p_c - q_c) / u (3 rows) and sqrt(w) (1 + n_h . n_o);
 * table    Gamma_T: sqrt(w) max(0, -sdf(p_s)) / u over the sampled target
   vertices, with the box SDF gradient;
+* object   sqrt(w) max(0, n . (c - p_v)) / u over the target vertices found
+  inside the object (``problem.ObjectMotion``), each against the tangent plane
+  (c, n) of its nearest surface point when found (not in the thesis);
 * prior    Gamma_J: sqrt(w) (theta_j - prior_j) / s_j on the non-root DOFs
   (s_j = 1 for rotations, u for locations);
 * key vectors (DexPilot baseline): sqrt(w) (p_task - p_origin - v) / u.
@@ -27,7 +30,8 @@ rescaled so each group keeps its total weight); the result reports the
 FULL set's contact distance at the solution.  Likewise Gamma_T starts
 with the problem's vertex samples near the table at the seed, and target
 vertices found below the table after a solve join it for a warm re-solve
-(up to ``TABLE_ROUNDS``).  Units: see ``problem``.
+(up to ``TABLE_ROUNDS``), and so do target vertices found inside the
+object (with the object weight > 0).  Units: see ``problem``.
 
 ``method='authors'``: the thesis authors' setup as in their code:
 unsquared distances (cm), an L1 prior (weight 50 per radian) on the
@@ -75,7 +79,8 @@ class PoseObjective:
     interface ``LMStepper`` drives (residuals, residual_jacobian, full,
     theta0, free, lower, upper)."""
 
-    def __init__(self, problem, f, theta0, prior, free=None, max_pairs=MAX_PAIRS, seed=0, table_rows=None):
+    def __init__(self, problem, f, theta0, prior, free=None, max_pairs=MAX_PAIRS, seed=0, table_rows=None,
+                 object_rows=None):
         rig = self.rig = problem.rig
         self.problem = problem
         F = problem.n_frames
@@ -103,7 +108,7 @@ class PoseObjective:
         self.upper[circle] = self.theta0[self.free][circle] + np.pi
         u = self.u = problem.length_unit
         w = problem.weights
-        # --- rows: markers | key origins | key tasks | table vertices | contacts
+        # --- rows: markers | key origins | key tasks | table vertices | object vertices | contacts
         Xf, Nf, Wf = problem.fixed_rows()
         m = len(problem.marker_faces)
         kv = problem.key_vectors
@@ -114,6 +119,10 @@ class PoseObjective:
             table_rows = problem.table_vertices
         self.table_rows = table_rows = np.unique(np.asarray(table_rows, np.int64))
         t = len(table_rows)
+        orows = object_rows if object_rows is not None else (np.zeros(0, np.int64), np.zeros((0, 3)),
+                                                             np.zeros((0, 3)))
+        self.object_rows = orows
+        o_n = len(orows[0])
         fc = problem.contacts[self.f]
         self.all_contacts = fc
         if len(fc) and max_pairs is not None and len(fc) > max_pairs:
@@ -129,6 +138,9 @@ class PoseObjective:
         if t:
             bt = rig.vertex_binding(table_rows)
             rows.append((bt.X, bt.N, bt.W))
+        if o_n:
+            bo = rig.vertex_binding(orows[0])
+            rows.append((bo.X, bo.N, bo.W))
         if c:
             bc = rig.binding(fc.hand_faces[keep], fc.hand_bary[keep])
             rows.append((bc.X, bc.N, bc.W))
@@ -138,7 +150,7 @@ class PoseObjective:
         self.bind = Binding(X, N, W)
         self.sl = {}
         o = 0
-        for name, n in (("marker", m), ("origin", k), ("task", k), ("table", t), ("contact", c)):
+        for name, n in (("marker", m), ("origin", k), ("task", k), ("table", t), ("object", o_n), ("contact", c)):
             self.sl[name] = slice(o, o + n)
             o += n
         self.x_marker = problem.marker_xyz[self.f]
@@ -147,6 +159,7 @@ class PoseObjective:
             self.v_target = kv.targets[self.f]
             self.s_vector = np.sqrt(w["vector"] * kv.weights[self.f])
         self.s_table = np.sqrt(w["table"])
+        self.s_object = np.sqrt(w.get("object", 0.0))
         self.q = fc.object_xyz[keep]
         self.n_obj = fc.object_normals[keep]
         pw = fc.weights[keep] * factor
@@ -176,6 +189,9 @@ class PoseObjective:
         if s["table"].stop > s["table"].start:
             d = self.problem.table.sdf(P[s["table"]])
             out["table"] = self.s_table * np.maximum(-d, 0.0) / u
+        if s["object"].stop > s["object"].start:
+            _, C, n = self.object_rows
+            out["object"] = self.s_object * np.maximum(((C - P[s["object"]]) * n).sum(axis=1), 0.0) / u
         Pc, Uc = P[s["contact"]], U[s["contact"]]
         out["distance"] = (self.s_dist[:, None] * self._slide(Pc - self.q) / u).ravel()
         out["normal"] = self.s_norm * (1.0 + (Uc * self.n_obj).sum(axis=1))
@@ -213,6 +229,10 @@ class PoseObjective:
             g = self.problem.table.sdf_grad(Pt)
             pen = (parts["table"] > 0)[:, None]
             blocks.append(np.where(pen, -self.s_table / u * (JP[s["table"]] * g[:, None, :]).sum(axis=2), 0.0))
+        if "object" in parts:
+            pen = (parts["object"] > 0)[:, None]
+            n = self.object_rows[2]
+            blocks.append(np.where(pen, -self.s_object / u * (JP[s["object"]] * n[:, None, :]).sum(axis=2), 0.0))
         blocks.append((self.s_dist[:, None, None] / u * self._slide(JPt[s["contact"]])).reshape(-1, D))
         blocks.append(self.s_norm[:, None] * (JU[s["contact"]] * self.n_obj[:, None, :]).sum(axis=2))
         Jp = np.zeros((len(self.prior_dofs), D))
@@ -289,6 +309,21 @@ def table_missed(problem, K, rows):
     return np.setdiff1d(pen, rows)
 
 
+def object_missed(problem, f, K, rows):
+    """(vertices, nearest surface points, outward normals) of the target
+    vertices inside the object at frame ``f`` under the skinning matrices
+    K that are not in ``rows`` (empty without a solid or object weight)."""
+    none = (np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 3)))
+    if problem.solid is None or not problem.weights.get("object", 0.0) > 0:
+        return none
+    skin = problem._cache.get("skin")
+    if skin is None:
+        skin = problem._cache["skin"] = problem.rig.vertex_binding()
+    idx, C, n = problem.solid.penetration(f, skin.pose(K)[1])
+    keep = ~np.isin(idx, rows)
+    return idx[keep], C[keep], n[keep]
+
+
 def contact_error(rig, contacts, theta, K=None):
     """(mean, max) distance (scene units) and mean normal alignment
     -n_h . n_o of ALL pairs of a :class:`FrameContacts` at theta (NaN
@@ -327,9 +362,10 @@ def solve_frame(problem, f, theta0, prior, free=None, method="LM", max_pairs=MAX
         K = skin_matrices(problem.rig, theta)
     else:
         max_iter = args.number("max_iter", max_iter, lo=1, hi=10_000, integer=True)
-        rows, iterations, th0 = table_active(problem, theta0), 0, theta0
+        rows, iterations, th0, orows = table_active(problem, theta0), 0, theta0, None
         for _ in range(TABLE_ROUNDS):
-            obj = PoseObjective(problem, f, th0, prior, free, max_pairs=max_pairs, table_rows=rows)
+            obj = PoseObjective(problem, f, th0, prior, free, max_pairs=max_pairs, table_rows=rows,
+                                object_rows=orows)
             lm = LMStepper(obj, obj.theta0[obj.free], lam=lam, max_iter=max_iter, ftol=ftol)
             while lm.iterate() == "running":
                 pass
@@ -337,9 +373,11 @@ def solve_frame(problem, f, theta0, prior, free=None, method="LM", max_pairs=MAX
             iterations += lm.iterations
             K = skin_matrices(problem.rig, theta)
             new = table_missed(problem, K, obj.table_rows)
-            if not len(new):
+            onew = object_missed(problem, f, K, obj.object_rows[0])
+            if not len(new) and not len(onew[0]):
                 break
             rows, th0 = np.concatenate([obj.table_rows, new]), theta
+            orows = tuple(np.concatenate([a, b]) for a, b in zip(obj.object_rows, onew))
     elapsed, cpu = time.perf_counter() - t0, time.process_time() - c0
     dist, align = contact_error(problem.rig, obj.all_contacts, theta, K)
     return FrameResult(theta=theta, terms=obj.terms(theta, posed(K, obj.bind)), iterations=iterations,

@@ -21,6 +21,14 @@ grasp solver):
 * ``distance`` lambda_cd per contact pair and cm^2: |p_c - q_c|^2 / u^2
 * ``normal``   lambda_cn per contact pair: (1 + n_h . n_o)^2
 * ``table``    lambda_t per sampled vertex and cm^2: max(0, -sdf(p_s))^2 / u^2
+* ``object``   per target vertex found inside the object (:class:`ObjectMotion`) and
+  cm^2: max(0, n . (c - p_v))^2 / u^2 with c, n the nearest surface point
+  and outward normal when it was found (not in the thesis: its Eq. 6.3 has
+  no object term, and transferred contacts that disagree pull the hand into
+  the object).  Off by default: on the test data 1000 brings the robot's
+  hand-object intersection from 1.1 % to 0.4 % of its volume but the
+  contact distance from 8.6 to 11.4 mm, at ~4x the pass-2 time
+  (docs/retargeting.md)
 * ``prior``    lambda_j per rad^2 (per u^2 for location DOFs) on the NON-root
   DOFs, towards the frame's prior (the pass-1 seed: fingers at rest; in
   refinement the interpolated seed)
@@ -50,7 +58,7 @@ from ...contact_edit import args
 from ...contact_edit.errors import ContactEditError
 
 DEFAULT_WEIGHTS = {"marker": 1.0, "distance": 1.0, "normal": 1.0, "table": 1000.0, "prior": 0.01,
-                   "vector": 1.0, "tangent": 1.0}
+                   "vector": 1.0, "tangent": 1.0, "object": 0.0}
 TABLE_SAMPLES = 256            # target vertices sampled for Gamma_T when none are given
 
 
@@ -113,6 +121,48 @@ class Box:
         inside = np.flatnonzero(~outside)
         g[inside, np.argmax(q[inside], axis=1)] = 1.0
         return (g * s) @ self.matrix[:3, :3].T
+
+
+@dataclass
+class ObjectMotion:
+    """The manipulated object as a closed mesh moving rigidly, for the
+    penetration term (inside by the winding number, per frame; the grasp
+    solver's static obstacle is ``solvers.solid.Solid``):
+    ``vertices`` (n, 3) in the object's frame, ``faces`` (k, 3), ``matrices``
+    (F, 4, 4) world <- object per frame (rigid)."""
+    vertices: np.ndarray
+    faces: np.ndarray
+    matrices: np.ndarray
+
+    def __post_init__(self):
+        self.vertices = args.array("object vertices", self.vertices, (None, 3))
+        self.faces = args.indices("object faces", np.reshape(self.faces, -1), len(self.vertices),
+                                  "object vertices").reshape(-1, 3)
+        self.matrices = args.array("object matrices", self.matrices, (None, 4, 4))
+        if not len(self.faces):
+            raise ContactEditError("The object has no faces")
+
+    def penetration(self, f, points):
+        """The ``points`` (n, 3, world) inside the object at frame ``f``
+        (winding number): (indices (k,), nearest surface points (k, 3),
+        outward unit normals there (k, 3), world)."""
+        import igl
+        from .metrics import inside_mesh
+        M = self.matrices[f]
+        V = self.vertices @ M[:3, :3].T + M[:3, 3]
+        P = np.asarray(points, float)
+        idx = np.flatnonzero(inside_mesh(V, self.faces, P))
+        if not len(idx):
+            return idx, np.zeros((0, 3)), np.zeros((0, 3))
+        _, fi, C = igl.point_mesh_squared_distance(np.ascontiguousarray(P[idx]), np.ascontiguousarray(V),
+                                                   np.ascontiguousarray(self.faces, np.int64))
+        C = np.asarray(C, float).reshape(-1, 3)
+        tri = V[self.faces[np.asarray(fi, np.int64).reshape(-1)]]
+        fn = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        out = C - P[idx]                               # from inside to the surface: outward
+        n = np.where((np.linalg.norm(out, axis=1) > 1e-9)[:, None], out,
+                     fn * np.sign((fn * out).sum(axis=1, keepdims=True) + 1e-300))
+        return idx, C, n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
 
 
 @dataclass
@@ -220,7 +270,8 @@ def sample_vertices(X, n, seed=0):
 class RetargetProblem:
     """Everything the per-frame pose solve needs, for all F frames (see the
     module docstring for the units and weights).  ``locked``: DOF indices
-    kept at the seed in pass 2 (the baselines lock the given root)."""
+    kept at the seed in pass 2 (the baselines lock the given root);
+    ``solid``: the object for the penetration term (None: no such term)."""
     rig: object
     fps: float
     marker_faces: np.ndarray
@@ -235,6 +286,7 @@ class RetargetProblem:
     length_unit: float = 0.01
     key_vectors: KeyVectors = None
     locked: np.ndarray = None
+    solid: ObjectMotion = None
     _cache: dict = field(default=None, repr=False, compare=False)
 
     def __post_init__(self):
@@ -269,6 +321,8 @@ class RetargetProblem:
                 raise ContactEditError(f"Frame {i}: a contact refers to a face the target hand does not have")
         if self.table is not None and not isinstance(self.table, Box):
             raise ContactEditError(f"table must be a Box, got {type(self.table).__name__}")
+        if self.solid is not None and not (isinstance(self.solid, ObjectMotion) and len(self.solid.matrices) == F):
+            raise ContactEditError(f"solid must be an ObjectMotion with one matrix per frame ({F})")
         V = len(rig.X)
         if self.table is not None and self.table_vertices is None:
             self.table_vertices = sample_vertices(rig.X, TABLE_SAMPLES)

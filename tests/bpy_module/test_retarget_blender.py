@@ -162,6 +162,7 @@ def test_annotation_preset_round_trip(scene, tmp_path, monkeypatch):
     monkeypatch.setattr(library, "preset_dir", lambda: str(tmp_path))
     s = _settings(scene, scene.objects["same_rig"], scene.objects["same_hand"], dense=False)
     s.charts[0].radial_scale = 1.3
+    s.chart_scales = "AUTO"
     before = ([(c.source_patch, c.target_patch, c.radial_scale) for c in s.charts],
               [(m.source_patch, m.target_patch, m.mode) for m in s.markers])
     atlas = ann.atlas_from_settings(bpy.context, s)
@@ -176,12 +177,16 @@ def test_annotation_preset_round_trip(scene, tmp_path, monkeypatch):
     hand.vertex_groups.remove(hand.vertex_groups["tip index"])
     s.charts.clear()
     s.markers.clear()
+    s.chart_scales = "EXPLICIT"
     assert bpy.ops.contact_edit.retarget_preset_apply(name="same hand") == {"FINISHED"}
+    assert s.chart_scales == "AUTO" and atlas.scales == "auto"
     after = ([(c.source_patch, c.target_patch, c.radial_scale) for c in s.charts],
              [(m.source_patch, m.target_patch, m.mode) for m in s.markers])
     assert after[0] == [(a, b_, pytest.approx(r)) for a, b_, r in before[0]] and after[1] == before[1]
     assert "tip index" in hand.vertex_groups
-    t1 = ann.atlas_from_settings(bpy.context, s).transfer(f, b)
+    again = ann.atlas_from_settings(bpy.context, s)
+    assert again.scales == "auto" and np.array_equal(again.lambdas, atlas.lambdas)
+    t1 = again.transfer(f, b)
     assert np.array_equal(t0.kept, t1.kept)
     assert np.abs(t0.bary[t0.kept] - t1.bary[t1.kept]).max() < 1e-9
     with pytest.raises(RuntimeError, match="No retargeting preset"):

@@ -12,9 +12,11 @@ are drawn from the bones on both hands (an axis per finger and the palm,
 tip and knuckle markers) and paired by name; the source's little finger has
 no partner on either target (its contacts are dropped).
 
-The numbers asserted are the measured ones with a margin (see
-docs/retargeting.md for the table); the issue's targets that are not met are
-stated there, with the reason.
+The variant runs with the automatic chart scales (the panel's Chart Scales
+= Automatic: ``annotate.auto_scales``), the robot with lambda = 1 (Explicit,
+the default).  The numbers asserted are the measured ones with a
+margin (see docs/retargeting.md for the table); the issue's targets that are
+not met are stated there, with the reason.
 """
 import json
 import pathlib
@@ -54,9 +56,10 @@ def scene(registered, tmp_path_factory):
     return sc
 
 
-def _retarget(sc, role, tmp_path):
+def _retarget(sc, role, tmp_path, chart_scales="EXPLICIT"):
     ob = bpy.data.objects
     s = bpy.context.scene.contact_edit_retarget
+    s.chart_scales = chart_scales
     s.source, s.object, s.table = ob[sc.objects["source"]], ob[sc.objects["object"]], ob[sc.objects["table"]]
     s.target_rig, s.target_hand = ob[sc.objects[f"{role}_rig"]], ob[sc.objects[f"{role}_hand"]]
     pair_by_name(s)
@@ -115,12 +118,21 @@ def _baselines(sess, rep):
 
 
 def test_variant_through_retarget_run_and_the_baselines(scene, tmp_path):
-    rep, sess = _retarget(scene, "variant", tmp_path)
-    _check_ours(rep, sess, {"contact": 0.0056, "alignment": 0.8, "object": 1.5})
+    """The variant with the automatic chart scales (the panel's Chart
+    Scales = Automatic: ``annotate.auto_scales``; the default stays
+    Explicit, lambda = 1, see docs/retargeting.md)."""
+    rep, sess = _retarget(scene, "variant", tmp_path, chart_scales="AUTO")
+    assert rep["transfer"]["scales"] == "auto"
+    per = rep["transfer"]["per_chart"]
+    for f in ("thumb", "index", "middle", "ring"):        # fingers 1.2x longer, thicker: isometric
+        assert per[f"{f} axis"]["axis_scale"] == pytest.approx(1 / 1.2, abs=0.01)
+        assert per[f"{f} axis"]["radial_scale"] == 1.0
+    # measured 3.15 mm (4.87 with lambda = 1), alignment 0.86, hand-object 0.43 % mean
+    _check_ours(rep, sess, {"contact": 0.0036, "alignment": 0.84, "object": 0.8})
     b = _baselines(sess, rep)
     ours = b["ours"]["contact"]["mean"]
     for name in ("fingertip", "dexpilot"):
-        assert b[name]["contact"]["mean"] > 1.5 * ours, name
+        assert b[name]["contact"]["mean"] > 4.0 * ours, name     # measured 5.4x, 5.0x (the issue asks 3x)
     _tangent_check(sess)
 
 
@@ -147,4 +159,25 @@ def _tangent_check(sess):
 def test_robot_through_retarget_run(scene, tmp_path):
     rep, sess = _retarget(scene, "robot", tmp_path)
     assert sess.rig.n_dofs == 22 and rep["solve"]["dofs"] == 22             # 16 joints + the 6-DOF palm
-    _check_ours(rep, sess, {"contact": 0.0115, "alignment": 0.65, "object": 2.0})
+    # lambda = 1 (automatic scales: 7.3 mm but 4.9 % hand-object, docs/retargeting.md); measured 9.25 mm,
+    # alignment 0.70, hand-object 1.32 % mean
+    _check_ours(rep, sess, {"contact": 0.0102, "alignment": 0.65, "object": 1.6})
+
+
+def test_auto_scales_are_one_on_the_generating_hand(scene):
+    """The automatic scales between the vertex-animated source (its mesh
+    data, in another pose) and the hand that generated it: lambda = 1 on
+    every chart (lengths are intrinsic; the girth is taken on the free part
+    of each axis, where the pose does not change it: measured 1.000)."""
+    from contact_edit_ext.solvers.retarget.atlas import Atlas, Chart
+    ob = bpy.data.objects
+    s = bpy.context.scene.contact_edit_retarget
+    s.source, s.object, s.table = ob[scene.objects["source"]], ob[scene.objects["object"]], ob[scene.objects["table"]]
+    s.target_rig, s.target_hand = ob[scene.objects["same_rig"]], ob[scene.objects["same_hand"]]
+    pair_by_name(s)
+    a = ann.atlas_from_settings(bpy.context, s)
+    assert a.scales == "explicit"                                   # the panel's default
+    auto = Atlas(a.source_mesh, a.target_mesh, [Chart(c.source_axis, c.target_axis, name=c.name) for c in a.charts],
+                 scales="auto")
+    np.testing.assert_allclose(auto.lambdas, 1.0, atol=0.003)
+    assert len([x for x in auto.auto if x is not None]) == len(a.charts)

@@ -190,7 +190,7 @@ def test_transfer_onto_a_longer_thicker_finger_keeps_charts_and_proportions(mesh
     target = finger(R2, L2, cell=0.0018)
     taxes = [side_axis(target, R2, L2, -np.pi / 2, bend=0.3), side_axis(target, R2, L2, np.pi / 2)]
     atlas = Atlas(mesh, target, [Chart(axes[0], taxes[0], radial_scale=R2 / R, name="pad"),
-                                 Chart(axes[1], taxes[1], radial_scale=R2 / R, name="back")])
+                                 Chart(axes[1], taxes[1], radial_scale=R2 / R, name="back")], scales="explicit")
     f, b = random_points(mesh, 300, seed=11)
     P = mesh.positions(f, b)
     on_side = np.abs(P[:, 2]) < 0.4 * L                 # the cylinder: the ends have no length to scale
@@ -213,6 +213,63 @@ def test_transfer_onto_a_longer_thicker_finger_keeps_charts_and_proportions(mesh
     assert (near == a.chart[k]).mean() > 0.97
 
 
+R2, L2 = 0.0105, 0.06
+
+
+@pytest.fixture(scope="module")
+def big():
+    """A longer, thicker finger and its two side axes."""
+    target = finger(R2, L2, cell=0.0018)
+    return target, [side_axis(target, R2, L2, -np.pi / 2, bend=0.3), side_axis(target, R2, L2, np.pi / 2)]
+
+
+def test_auto_scales_from_the_axes_lengths_and_the_girths(mesh, axes, big):
+    from contact_edit_ext.solvers.retarget.annotate import auto_scales, axis_girth, section_perimeter
+    target, taxes = big
+    # the girth: the perimeter of the cross-section, ~2 pi R on the cylinder (marching cubes: a polygon inside)
+    assert axis_girth(axes[0]) == pytest.approx(2 * np.pi * R, rel=0.03)             # measured +0.2 %
+    assert axis_girth(taxes[0]) == pytest.approx(2 * np.pi * R2, rel=0.03)
+    f, b = surface_point(mesh, (R, 0.0, 0.0))
+    assert np.isnan(section_perimeter(mesh, f, (0, 0, 0.01), (0, 0, 1)))            # the plane misses the face
+    up = auto_scales(axes[0], taxes[0])                 # onto the bigger finger: isometric
+    assert up.radial == 1.0
+    assert up.axial == pytest.approx(up.source_length / up.target_length) and up.axial < 0.75
+    assert up.source_length == pytest.approx(0.9 * L, rel=0.05)
+    assert up.target_length == pytest.approx(0.9 * L2, rel=0.05)
+    down = auto_scales(taxes[0], axes[0])               # onto the smaller finger: shrunk with it
+    assert down.axial == 1.0 and down.radial == pytest.approx(R / R2, rel=0.03)
+    same = auto_scales(axes[1], axes[1])
+    assert same.radial == 1.0 and same.axial == 1.0
+
+
+def test_auto_transfer_is_isometric_onto_a_bigger_finger(mesh, axes, big):
+    target, taxes = big
+    charts = [Chart(axes[0], taxes[0], name="pad"), Chart(axes[1], taxes[1], name="back")]
+    auto = Atlas(mesh, target, charts, scales="auto")
+    assert auto.scales == "auto" and auto.to_dict()["scales"] == "auto"
+    np.testing.assert_allclose(auto.lambdas[:, 0], 1.0)
+    np.testing.assert_allclose(auto.lambdas[:, 1], [a.axial for a in auto.auto])
+    f, b = random_points(mesh, 300, seed=11)
+    P = mesh.positions(f, b)
+    tr = auto.transfer(f, b)
+    k = tr.kept & (np.abs(P[:, 2]) < 0.4 * L)
+    assert k.sum() > 120
+    assert tr.counts["per_chart"]["pad"]["axis_scale"] == pytest.approx(auto.lambdas[0, 1])
+    Q = target.positions(tr.faces[k], tr.bary[k])
+    # the distance from the axis start along the finger is kept (not its fraction) ...
+    np.testing.assert_allclose(Q[:, 2] + 0.45 * L2, P[k, 2] + 0.45 * L, atol=0.0006)   # measured 0.25 mm
+    # ... and the arc length around it (R az), not the azimuth
+    az_s, az_t = np.arctan2(P[k, 1], P[k, 0]), np.arctan2(Q[:, 1], Q[:, 0])
+    side = np.where(P[k, 1] < 0, -np.pi / 2, np.pi / 2)
+    arc_s, arc_t = R * ((az_s - side + np.pi) % (2 * np.pi) - np.pi), R2 * ((az_t - side + np.pi) % (2 * np.pi) - np.pi)
+    assert np.median(np.abs(arc_t - arc_s)) < 1e-4                                  # measured 5e-6
+    # explicit factors multiply the automatic scales
+    half = Atlas(mesh, target, [Chart(axes[0], taxes[0], 1.0, 0.5, name="pad")], scales="auto")
+    assert half.lambdas[0, 1] == pytest.approx(0.5 * auto.lambdas[0, 1])
+    with pytest.raises(ContactEditError, match="scales"):
+        Atlas(mesh, target, charts, scales="guess")
+
+
 def test_repeated_rows_are_computed_once(mesh, identity):
     f, b = random_points(mesh, 60, seed=13)
     F3, B3 = np.concatenate([f, f[::-1], f]), np.concatenate([b, b[::-1], b])
@@ -229,6 +286,9 @@ def test_to_dict_round_trip(mesh, axes):
                   radius=0.015)
     d = json.loads(json.dumps(atlas.to_dict()))
     back = Atlas.from_dict(d, mesh, mesh)
+    assert back.scales == atlas.scales
+    d.pop("scales")                                    # saved before automatic scales: explicit
+    assert Atlas.from_dict(d, mesh, mesh).scales == "explicit"
     assert [c.name for c in back.charts] == ["pad", "back"] and back.charts[1].target_axis is None
     assert back.radius == 0.015 and back.charts[0].radial_scale == 1.2 and back.charts[0].axis_scale == 0.9
     f, b = random_points(mesh, 50, seed=17)

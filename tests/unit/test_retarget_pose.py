@@ -14,7 +14,7 @@ import pytest
 
 from contact_edit_ext.contact_edit import ContactEditError
 from contact_edit_ext.solvers.retarget import baselines, passes, pose
-from contact_edit_ext.solvers.retarget.problem import Box, FrameContacts, KeyVectors, RetargetProblem
+from contact_edit_ext.solvers.retarget.problem import Box, FrameContacts, KeyVectors, RetargetProblem, ObjectMotion
 
 from toyhand import (grasp_thetas, marker_points, pad_points, palm_point, tip_points, toy_hand,
                      transfer_points)
@@ -177,6 +177,43 @@ def test_table_term_pushes_the_hand_out(hand):
     pen = -table.sdf(hand.skin(r.theta)[0]).min()
     assert pen < 1e-3 and r.terms["table"] > 0
     assert r.contact_distance["mean"] < 0.005
+
+
+def _box_solid(center, half, frames):
+    import trimesh
+    b = trimesh.creation.box(extents=2 * np.asarray(half, float))
+    M = np.tile(np.eye(4), (frames, 1, 1))
+    M[:, :3, 3] = center
+    return ObjectMotion(np.asarray(b.vertices), np.asarray(b.faces), M)
+
+
+def test_object_term_pushes_the_hand_out_of_the_object(hand):
+    """The (optional) object term: vertices found inside the object join
+    Gamma_O against their nearest surface plane; the Jacobian matches."""
+    th = grasp_thetas(hand, 3)[1:2]
+    prob, _, _ = _motion(hand, th)
+    V = hand.skin(th[0])[0]
+    top = V[:, 2].min() + 0.005                       # the generating pose sinks 5 mm into a box under it
+    solid = _box_solid((V[:, 0].mean(), V[:, 1].mean(), top - 0.05), (0.3, 0.3, 0.05), 1)
+    idx, C, n = solid.penetration(0, V)
+    assert len(idx) and np.allclose(n, (0, 0, 1)) and np.allclose(C[:, 2], top)
+    depth = lambda t: max(0.0, top - hand.skin(t)[0][:, 2].min())              # noqa: E731
+    off = pose.solve_frame(prob.variant(solid=solid), 0, th[0], th[0])          # weight 0 (default): no term
+    assert "object" not in off.terms and depth(off.theta) == pytest.approx(0.005, abs=5e-4)
+    p = prob.variant(solid=solid, weights={**prob.weights, "object": 1000.0})
+    r = pose.solve_frame(p, 0, th[0], th[0])
+    assert r.terms["object"] > 0 and depth(r.theta) < 1e-3
+    assert r.contact_distance["mean"] < 0.005
+    # the Jacobian of the object rows, by central differences
+    obj = pose.PoseObjective(p, 0, th[0] + 0.01, th[0], object_rows=(idx, C, n))
+    x = obj.theta0[obj.free]
+    res, J = obj.residual_jacobian(x)
+    assert (obj._parts(obj.full(x), *hand.skin(obj.full(x), obj.bind))["object"] > 0).sum() >= 3
+    e = 1e-6
+    num = np.stack([(obj.residuals(x + e * ax) - obj.residuals(x - e * ax)) / (2 * e) for ax in np.eye(len(x))], 1)
+    assert np.abs(J - num).max() < 1e-4 * max(1.0, np.abs(J).max())
+    with pytest.raises(ContactEditError, match="one matrix per frame"):
+        prob.variant(solid=_box_solid((0, 0, 0), (1, 1, 1), 2))
 
 
 def test_authors_setup_runs_mma_with_forward_differences(identity):
