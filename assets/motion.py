@@ -31,6 +31,7 @@ import numpy as np
 
 from contact_edit_ext.contact_edit.errors import ContactEditError
 from contact_edit_ext.solvers.retarget import spline as bspline
+from contact_edit_ext.solvers.solid import Hull, Solid  # noqa: F401  (re-exported: the generators' solids)
 
 # phase name -> (fingers 'open'/'shape'/'grasp', root 'far'/'pre'/'near'/'up', weight in control points)
 PHASES = (("approach", "open", "far", 3), ("shape", "half", "far", 2), ("reach", "shape", "pre", 2),
@@ -300,25 +301,6 @@ def penetration_counts(motion, object_vertices, object_faces):
     return out
 
 
-class Hull:
-    """A convex fill: the convex hull of points (k,3); ``depth`` as
-    :meth:`Solid.depth` (exact inside, a lower bound of the distance out)."""
-
-    def __init__(self, points=None, planes=None):
-        from scipy.spatial import ConvexHull
-        self.planes = ConvexHull(np.asarray(points, float)).equations if planes is None else planes
-
-    def transformed(self, M):
-        R, t = np.asarray(M, float)[:3, :3], np.asarray(M, float)[:3, 3]
-        n = self.planes[:, :3] @ R.T
-        return Hull(planes=np.column_stack([n, self.planes[:, 3] - n @ t]))
-
-    def depth(self, Q):
-        s = Q @ self.planes[:, :3].T + self.planes[:, 3]            # n.x + b <= 0 inside
-        j = np.argmax(s, axis=1)
-        return -s[np.arange(len(Q)), j], self.planes[j, :3]
-
-
 @dataclass
 class Cylinder:
     """A solid upright cylinder fill (a cup with its cavity filled): axis
@@ -344,67 +326,6 @@ class Cylinder:
         k = np.argmin(ways, axis=1)
         n = np.where((k == 0)[:, None], side, np.where((k == 1)[:, None], [0.0, 0.0, -1.0], [0.0, 0.0, 1.0]))
         return ways[np.arange(len(Q)), k], n
-
-
-class Solid:
-    """What the hand must stay out of (world, metres): a closed triangle
-    mesh ``V`` (n,3), ``F`` (m,3) (inside: the closest face's back side) and optional convex ``fills`` (lists of
-    points whose convex hulls are solid too: a cup's cavity, so a hand that
-    went through its thin wall counts as inside, not as out again).
-
-    :meth:`depth` gives per point the penetration depth (m; > 0 inside,
-    < 0 outside: minus the distance, a lower bound of it for the fills)
-    and the unit outward direction of the nearest way out."""
-
-    def __init__(self, V, F, fills=()):
-        self._set(V, F, [f if hasattr(f, "depth") else Hull(f) for f in fills])
-
-    def _set(self, V, F, planes):
-        import igl
-        self.V = np.ascontiguousarray(V, float)
-        self.F = np.ascontiguousarray(F, np.int64)
-        self.planes = planes
-        self.lo, self.hi = self.V.min(axis=0), self.V.max(axis=0)
-        self.tree = igl.AABB()
-        self.tree.init(self.V, self.F)
-        T = self.V[self.F]
-        self.face_normals = np.cross(T[:, 1] - T[:, 0], T[:, 2] - T[:, 0])
-
-    def transformed(self, M):
-        """The solid moved by the world rigid transform ``M`` (4,4)."""
-        R, t = np.asarray(M, float)[:3, :3], np.asarray(M, float)[:3, 3]
-        out = Solid.__new__(Solid)
-        out._set(self.V @ R.T + t, self.F, [f.transformed(M) for f in self.planes])
-        return out
-
-    def with_fill(self, points):
-        """This solid with the convex hull of ``points`` (k,3) solid too."""
-        out = Solid.__new__(Solid)
-        out.__dict__.update(self.__dict__)
-        out.planes = self.planes + [Hull(points)]
-        return out
-
-    def depth(self, P, band=0.02):
-        """(depth (k,), outward unit normals (k,3)) of the points P (k,3);
-        points more than ``band`` m outside the bounding box get -band."""
-        P = np.asarray(P, float)
-        depth, normal = np.full(len(P), -band), np.zeros((len(P), 3))
-        near = np.flatnonzero(((P >= self.lo - band) & (P <= self.hi + band)).all(axis=1))
-        if not len(near):
-            return depth, normal
-        Q = np.ascontiguousarray(P[near])
-        d2, face, C = self.tree.squared_distance(self.V, self.F, Q)
-        behind = ((Q - C) * self.face_normals[face]).sum(axis=1) < 0          # the closest face's side
-        S = np.sqrt(d2) * np.where(behind, -1.0, 1.0)
-        d = -S
-        u = (Q - C) * np.sign(S)[:, None]
-        for fill in self.planes:
-            dh, uh = fill.depth(Q)
-            take = dh > d
-            d[take], u[take] = dh[take], uh[take]
-        depth[near] = d
-        normal[near] = u / np.maximum(np.linalg.norm(u, axis=1, keepdims=True), 1e-12)
-        return depth, normal
 
 
 @dataclass

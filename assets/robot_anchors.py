@@ -205,10 +205,18 @@ def rig_surface(rig):
     return rig._surface
 
 
-def solve(rig, pairs, obj_mesh, theta0=None):
-    """The demo's staged SLSQP solve: wrist first (fingers locked), then all DOFs."""
+INTERSECTION = 30.0    # lambda_i of the pad solve: a rigid pad cannot deform onto its targets, keep it out
+
+
+def solve(rig, pairs, obj_mesh, theta0=None, intersection=INTERSECTION):
+    """The demo's staged SLSQP solve: wrist first (fingers locked), then all
+    DOFs with the grasp solver's intersection term (``intersection`` =
+    lambda_i, the skin kept out of ``obj_mesh``; 0: Eq. 5.1 alone).  A rigid
+    robot pinch needs it: without it the LEAP fingers sink 13-16 mm into
+    the default box and cylinder (docs/robots.md)."""
     from contact_edit_ext.contact_edit.pairing import gather
     from contact_edit_ext.solvers import grasp
+    from contact_edit_ext.solvers.solid import Solid
     hf, hb, q, m, w = gather(pairs, obj_mesh)
     root = int(np.flatnonzero(np.asarray(rig.parent) < 0)[0])
     wrist = rig.dof_index([rig.names[root]])
@@ -216,7 +224,10 @@ def solve(rig, pairs, obj_mesh, theta0=None):
     common = dict(weights={"distance": w, "prior": grasp.default_prior_weights(rig)}, method="LD_SLSQP")
     th0 = rig.rest_theta.copy() if theta0 is None else np.asarray(theta0, float)
     s1 = grasp.solve(rig, hf, hb, q, m, theta0=th0, locked=fingers, **common)
-    return grasp.solve(rig, hf, hb, q, m, theta0=s1.theta, **common)
+    if not intersection:
+        return grasp.solve(rig, hf, hb, q, m, theta0=s1.theta, **common)
+    common["weights"]["intersection"] = float(intersection)
+    return grasp.solve(rig, hf, hb, q, m, theta0=s1.theta, obstacle=Solid(obj_mesh.V, obj_mesh.F), **common)
 
 
 @dataclass

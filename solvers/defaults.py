@@ -14,6 +14,7 @@ class GraspDefaults:
     weight_distance: float = 1.0      # lambda_d, per length_unit^2
     weight_normal: float = 1.0        # lambda_n
     weight_prior: float = 10.0        # lambda_p, per rad^2
+    weight_intersection: float = 0.0  # lambda_i, per length_unit^2 of skin depth in the object (0: off, Eq. 5.1)
     length_unit: float = 0.01         # scene units per objective length unit (0.01: cm in a metre scene)
     prior: str = "AUTO"               # rest on the first solve, then the last solution or the artist's edit
 

@@ -3,8 +3,17 @@
 
     f(theta) = sum_i w_d,i lambda_d |p_o,i - p_h,i(theta)|^2 / u^2
              + sum_i w_n,i lambda_n (1 + n_h,i(theta) . n_o,i)^2
-             + sum_j lambda_p ((theta_j - theta_P,j) / s_j)^2,
+             + sum_j lambda_p ((theta_j - theta_P,j) / s_j)^2
+             [+ sum_v lambda_i max(0, depth_v(theta))^2 / u^2],
     theta_L <= theta <= theta_U.
+
+The bracketed intersection term is ours, not the thesis': with an
+``obstacle`` (a :class:`~solvers.solid.Solid`, world) and a weight
+``intersection`` > 0, every skin vertex inside the object is pushed out
+along the way out of its nearest surface (off by default: lambda_i = 0 is
+Eq. 5.1 exactly).  A rigid robot pinch needs it: its pads cannot deform
+onto their targets, so without it the fingers sink in (13-16 mm for the
+LEAP hand on the default box), and a hold test of that pose is a coin toss.
 
 Units: positions in scene units, divided by the length unit ``u``
 (``length_unit``, default 0.01 = centimetres in a metre scene, the units
@@ -30,7 +39,7 @@ from .grasp_checks import (GRADIENTS, MAX_ITER, METHODS, _rows3, check_bounds,  
                            check_options, locked_mask)
 
 DEFAULT_WEIGHTS = {"distance": GRASP.weight_distance, "normal": GRASP.weight_normal,
-                   "prior": GRASP.weight_prior}
+                   "prior": GRASP.weight_prior, "intersection": GRASP.weight_intersection}
 MAX_TARGET_REACH = 1e4         # targets farther than this many rig sizes from the skin are refused
 
 
@@ -67,20 +76,22 @@ class GraspResult:
     contact_distance: dict = field(default_factory=dict)   # scene units: mean, max
     normal_alignment: float = 0.0   # mean of -n_h . n_o (1 = perfectly anti-aligned)
     history: list = field(default_factory=list)            # (evaluation, total objective)
+    max_depth: float = None         # scene units: the deepest skin vertex in the obstacle (None: no obstacle)
 
     def summary(self):
         """A JSON-friendly dict of the result (theta as a list)."""
         return {"method": self.method, "status": self.status, "iterations": self.iterations,
                 "evaluations": self.evaluations, "time_s": self.time,
                 "objective": self.objective, "contact_distance": self.contact_distance,
-                "normal_alignment": self.normal_alignment, "theta": self.theta.tolist()}
+                "normal_alignment": self.normal_alignment, "theta": self.theta.tolist()} | (
+                    {} if self.max_depth is None else {"max_depth": self.max_depth})
 
 
 class GraspObjective:
     """Eq. 5.1 on the free DOFs of a rig; ``x`` = theta[free]."""
 
     def __init__(self, rig, hand_faces, hand_bary, target_xyz, target_normals, theta0=None,
-                 prior=None, weights=None, locked=None, length_unit=GRASP.length_unit):
+                 prior=None, weights=None, locked=None, length_unit=GRASP.length_unit, obstacle=None):
         self.rig = rig
         if not all(hasattr(rig, a) for a in ("binding", "skin_vjp", "lower", "upper", "dofs")):
             raise ContactEditError(f"rig must be a solvers.rig.Rig, got {type(rig).__name__}")
@@ -110,16 +121,23 @@ class GraspObjective:
         self._check_reach(q)
         w = dict(DEFAULT_WEIGHTS)
         if weights is not None and not isinstance(weights, dict):
-            raise ContactEditError(f"weights must be a dict with keys distance, normal, prior, got "
+            raise ContactEditError(f"weights must be a dict with keys distance, normal, prior, intersection, got "
                                    f"{type(weights).__name__}")
         if weights:
             unknown = set(weights) - set(w)
             if unknown:
-                raise ContactEditError(f"Unknown weight {sorted(unknown)[0]!r}: use distance, normal, prior")
+                raise ContactEditError(f"Unknown weight {sorted(unknown)[0]!r}: use distance, normal, prior, "
+                                       "intersection")
             w.update(weights)
         self.wd = self._weight(w["distance"], n, "distance")
         self.wn = self._weight(w["normal"], n, "normal")
         self.wp = self._weight(w["prior"], rig.n_dofs, "prior")
+        self.wi = float(self._weight(w["intersection"], 1, "intersection")[0])
+        self.obstacle = obstacle if self.wi > 0 else None
+        if self.wi > 0 and not callable(getattr(obstacle, "depth", None)):
+            raise ContactEditError("The intersection weight needs the object to keep the hand out of "
+                                   "(obstacle: a solvers.solid.Solid)")
+        self.vb = rig.vertex_binding() if self.obstacle is not None else None
         self.theta0 = rig.rest_theta.copy() if theta0 is None else rig.check_theta(theta0).copy()
         self.prior = rig.rest_theta.copy() if prior is None else rig.check_theta(prior).copy()
         self.scale = np.array([self.u if d.kind == "loc" else 1.0 for d in rig.dofs])
@@ -176,8 +194,31 @@ class GraspObjective:
         _, _, fd, fn = self._contact(P, U)
         t = {"distance": fd, "normal": fn,
              "prior": float(self.wp @ (((theta - self.prior) / self.scale) ** 2))}
-        t["total"] = t["distance"] + t["normal"] + t["prior"]
+        if self.obstacle is not None:
+            d = self.depths(theta)[0]
+            t["intersection"] = self.wi * float(d @ d) / self.u ** 2
+        t["total"] = sum(t.values())
         return t
+
+    def depths(self, theta, P=None):
+        """(max(0, depth) (V,), outward normals (V, 3)) of every skin vertex
+        in the obstacle at theta (scene units; 0 and zero normals outside);
+        ``P`` the posed vertices if known.  Only the vertices inside the
+        obstacle's bounding box (``lo``, ``hi`` when it has them) are
+        queried: no other can be inside."""
+        P = self.rig.skin(theta, self.vb)[0] if P is None else P
+        d, n = np.zeros(len(P)), np.zeros((len(P), 3))
+        k = self._in_box(P)
+        if len(k):
+            dk, n[k] = self.obstacle.depth(P[k], band=0.0)
+            d[k] = np.maximum(dk, 0.0)
+        return d, n
+
+    def _in_box(self, P):
+        lo, hi = getattr(self.obstacle, "lo", None), getattr(self.obstacle, "hi", None)
+        if lo is None or hi is None:
+            return np.arange(len(P))
+        return np.flatnonzero(((P >= lo) & (P <= hi)).all(axis=1))
 
     def value_grad(self, x, need_grad=True):
         th = self.full(x)
@@ -189,6 +230,15 @@ class GraspObjective:
             return fd + fn, (2.0 / self.u ** 2) * self.wd[:, None] * e, 2.0 * (self.wn * a)[:, None] * self.m
 
         f, g = self.rig.skin_vjp(th, self.bind, loss)
+        if self.obstacle is not None:                    # the vjp over the vertices inside its box only
+            k = self._in_box(self.rig.skin(th, self.vb)[0])
+            if len(k):
+                def inside(P, U):
+                    d, n = self.depths(th, P)
+                    c = self.wi / self.u ** 2
+                    return c * float(d @ d), -2.0 * c * d[:, None] * n, np.zeros_like(U)
+                fi, gi = self.rig.skin_vjp(th, self.rig.vertex_binding(k), inside)
+                f, g = f + fi, g + gi
         dp = (th - self.prior) / self.scale
         f += float(self.wp @ dp ** 2)
         g = g + 2.0 * self.wp * dp / self.scale
@@ -204,7 +254,10 @@ class GraspObjective:
         rd = (np.sqrt(self.wd)[:, None] * (P - self.q) / self.u).ravel()
         rn = np.sqrt(self.wn) * (1.0 + (U * self.m).sum(axis=1))
         rp = np.sqrt(self.wp) * (th - self.prior) / self.scale
-        return np.concatenate([rd, rn, rp])
+        if self.obstacle is None:
+            return np.concatenate([rd, rn, rp])
+        ri = np.sqrt(self.wi) * self.depths(th)[0] / self.u
+        return np.concatenate([rd, rn, rp, ri])
 
     def residual_jacobian(self, x):
         th = self.full(x)
@@ -213,7 +266,16 @@ class GraspObjective:
         Jd = (np.sqrt(self.wd)[:, None, None] / self.u * JP.transpose(0, 2, 1)).reshape(3 * n, D)
         Jn = np.sqrt(self.wn)[:, None] * (JU * self.m[:, None, :]).sum(axis=2)
         Jp = np.diag(np.sqrt(self.wp) / self.scale)
-        J = np.vstack([Jd, Jn, Jp])[:, self.free]
+        blocks = [Jd, Jn, Jp]
+        if self.obstacle is not None:                    # d depth / d theta = -n_out . dP/dtheta, inside only
+            d, nv = self.depths(th)
+            Ji = np.zeros((len(d), D))
+            k = np.flatnonzero(d > 0)
+            if len(k):
+                _, _, JPk, _ = self.rig.jacobians(th, self.rig.vertex_binding(k))
+                Ji[k] = -np.sqrt(self.wi) / self.u * np.einsum("kc,kdc->kd", nv[k], JPk)
+            blocks.append(Ji)
+        J = np.vstack(blocks)[:, self.free]
         return self._res(th, P, U), J
 
 
@@ -234,6 +296,7 @@ class SolveRequest:
     method: str = GRASP.method
     max_iter: int = GRASP.max_iter
     length_unit: float = GRASP.length_unit
+    obstacle: object = None
 
     def __post_init__(self):
         check_options(self.method, self.max_iter)
@@ -253,13 +316,14 @@ class SolveRequest:
         """The :class:`GraspObjective` of this request (for a solver driven
         step by step, e.g. ``solvers.live.LMStepper``)."""
         return GraspObjective(self.rig, self.hand_faces, self.hand_bary, self.target_xyz, self.target_normals,
-                              self.theta0, self.prior, self.weights, self.locked, self.length_unit)
+                              self.theta0, self.prior, self.weights, self.locked, self.length_unit,
+                              self.obstacle)
 
 
 def solve(rig, hand_faces, hand_bary, target_xyz, target_normals, theta0=None, prior=None,
           weights=None, locked=None, method=GRASP.method, max_iter=GRASP.max_iter, callback=None,
           length_unit=GRASP.length_unit, gradient="analytic", fd_step=1e-6, ftol_rel=1e-10, xtol_rel=1e-9,
-          stop_flag=None):
+          stop_flag=None, obstacle=None):
     """Pose the rig so its contact points meet their targets (Eq. 5.1).
 
     ``hand_faces``/``hand_bary``: surface points of the rig's rest skin;
@@ -267,7 +331,9 @@ def solve(rig, hand_faces, hand_bary, target_xyz, target_normals, theta0=None, p
     scene units) and their outward normals.  ``theta0`` start (default
     ``rig.rest_theta``), ``prior`` theta_P (default ``rig.rest_theta``),
     ``weights`` {'distance', 'normal', 'prior'} scalars or per-point /
-    per-DOF arrays, ``locked`` DOF indices or a bool mask kept at theta0.
+    per-DOF arrays and 'intersection' a scalar (with ``obstacle``, a
+    :class:`~solvers.solid.Solid` in world space: the skin kept out of
+    it), ``locked`` DOF indices or a bool mask kept at theta0.
     ``method``: one of METHODS; ``gradient`` 'analytic' or 'forward'
     (finite differences, step ``fd_step`` per DOF, NLopt LD_* methods).
     ``callback(theta, total, evaluation)`` is called after every
@@ -283,11 +349,11 @@ def solve(rig, hand_faces, hand_bary, target_xyz, target_normals, theta0=None, p
     if stop_flag is not None and not callable(getattr(stop_flag, "is_set", None)):
         raise ContactEditError("stop_flag must be a threading.Event (anything with is_set())")
     obj = GraspObjective(rig, hand_faces, hand_bary, target_xyz, target_normals, theta0, prior,
-                         weights, locked, length_unit)
+                         weights, locked, length_unit, obstacle)
     x0 = np.clip(obj.theta0[obj.free], obj.lower, obj.upper)
     f0 = obj.terms(obj.full(x0))
     if not np.isfinite(f0["total"]):
-        bad = [k for k in ("distance", "normal", "prior") if not np.isfinite(f0[k])]
+        bad = [k for k in f0 if k != "total" and not np.isfinite(f0[k])]
         raise ContactEditError(f"The objective is not finite at the start pose ({', '.join(bad)} term): "
                                "check the targets, the weights and the length unit")
     obj.n_eval = 0
@@ -306,4 +372,5 @@ def solve(rig, hand_faces, hand_bary, target_xyz, target_normals, theta0=None, p
     return GraspResult(theta=theta, objective=terms, iterations=iters, evaluations=obj.n_eval,
                        time=elapsed, status=status, method=method,
                        contact_distance={"mean": float(d.mean()), "max": float(d.max())},
-                       normal_alignment=float(-(U * obj.m).sum(axis=1).mean()), history=history)
+                       normal_alignment=float(-(U * obj.m).sum(axis=1).mean()), history=history,
+                       max_depth=None if obj.obstacle is None else float(obj.depths(theta)[0].max()))

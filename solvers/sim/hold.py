@@ -118,9 +118,9 @@ def _normal_rows(scene, data, n, pos, geom, dofs):
     return rows
 
 
-def open_pose(scene, data, theta, body, settings):
-    """(theta_open (D,), base_open (6,), retreat (3,) m, palm normal (3,)):
-    the grasp opened until no hand hull penetrates the object.  Each check
+def _open_wrist_first(scene, data, theta, body, settings):
+    """The first opening: (theta_open, base_open, retreat, palm normal), or
+    None when it cannot clear the pose in ``open_iterations`` checks.  Each check
     (``mj_fwdPosition``) either backs the wrist off along the palm's
     contact normal (while the palm penetrates, or along the remaining
     contacts' normals when the fingers stop getting out: at their bounds)
@@ -155,9 +155,76 @@ def open_pose(scene, data, theta, body, settings):
         dtheta, *_ = np.linalg.lstsq(A, b, rcond=1e-3)
         th[fingers] += dtheta
         th = _clip_theta(scene, th)
+    return None
+
+
+def _opening_step(A, b, lower, upper, scale):
+    """The bounded damped least-squares step x of A x = b: lower <= x <=
+    upper, damping ``scale`` per unit of x (the minimum-norm change when
+    the rows can be met)."""
+    from scipy.optimize import lsq_linear
+    M = np.vstack([A, np.diag(scale)])
+    return lsq_linear(M, np.concatenate([b, np.zeros(len(scale))]), bounds=(lower, upper + 1e-15),
+                      lsmr_tol="auto").x
+
+
+def _open_least_squares(scene, data, theta, body, settings):
+    """The fallback opening, or None: every check takes every contact the
+    hand hulls see within ``open_margin_m + open_step_m`` (their collision
+    margin widened meanwhile, then restored) toward ``open_margin_m`` of
+    clearance, at most ``open_step_m`` per check, by one bounded damped
+    least-squares step over the finger DOFs and the wrist's translation
+    (the joint ranges hold; 1 cm of wrist motion is damped as 1 rad of a
+    finger).  Opposed contacts seen one side at a time (a fingertip pinch:
+    one tip inside, the other just out) open the fingers, where the first
+    opening sends the wrist back and forth between them."""
+    m, s = scene.model, settings
+    mask, fingers = _hand_geom_mask(m), _finger_dofs(scene)
+    lo = np.array(_clip_theta(scene, np.full(len(theta), -np.inf)))
+    hi = np.array(_clip_theta(scene, np.full(len(theta), np.inf)))
+    th, retreat = _clip_theta(scene, np.asarray(theta, float)).copy(), np.zeros(3)
+    margin0 = m.geom_margin.copy()
+    damp = np.concatenate([np.full(len(fingers), 0.05 * s.open_step_m), np.full(3, 5.0 * s.open_step_m)])
+    try:
+        for _ in range(s.open_iterations):
+            base = np.concatenate([retreat, np.zeros(3)])
+            data.qpos[:] = scene.qpos(th, base)
+            m.geom_margin[mask] = s.open_margin_m + s.open_step_m
+            mujoco.mj_fwdPosition(m, data)
+            n, pos, dist, geom = object_contacts(m, data, body, mask)
+            if len(dist) == 0 or dist.min() >= 0.0:
+                m.geom_margin[:] = margin0
+                mujoco.mj_fwdPosition(m, data)
+                if len(object_contacts(m, data, body, mask)[2]) == 0:
+                    norm = float(np.linalg.norm(retreat))
+                    return th, base, retreat, (-retreat / norm if norm > 0 else np.zeros(3))
+            b = np.clip(s.open_margin_m - dist, 0.0, s.open_step_m)      # clearance to gain per contact
+            A = np.hstack([-_normal_rows(scene, data, n, pos, geom, fingers), -n])    # d clearance / d x
+            x = _opening_step(A, b, np.concatenate([np.minimum(lo[fingers] - th[fingers], 0.0),
+                                                    np.full(3, -s.open_step_m)]),
+                              np.concatenate([np.maximum(hi[fingers] - th[fingers], 0.0),
+                                              np.full(3, s.open_step_m)]), damp)
+            th[fingers] += x[:len(fingers)]
+            retreat = retreat + x[len(fingers):]
+            th = _clip_theta(scene, th)
+    finally:
+        m.geom_margin[:] = margin0
+    return None
+
+
+def open_pose(scene, data, theta, body, settings):
+    """(theta_open (D,), base_open (6,), retreat (3,) m, retreat normal (3,)):
+    the grasp opened along the pose Jacobian until no hand hull penetrates
+    the object: the wrist-first opening (:func:`_open_wrist_first`), and
+    where it cannot clear the pose, the least-squares opening
+    (:func:`_open_least_squares`).  ``data`` is used as scratch."""
+    for opening in (_open_wrist_first, _open_least_squares):
+        out = opening(scene, data, theta, body, settings)
+        if out is not None:
+            return out
     raise ContactEditError(f"Hold test: the hand cannot be opened clear of the object in "
-                           f"{s.open_iterations} steps (it is too deep inside it); move the hand out of "
-                           "the object, or solve the grasp again")
+                           f"{settings.open_iterations} steps (it is too deep inside it); move the hand out "
+                           "of the object, or solve the grasp again")
 
 
 def squeeze_targets(scene, data, theta, body, settings):

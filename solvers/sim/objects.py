@@ -35,7 +35,7 @@ class SimSettings:
     from creeping out of the soft friction cones (the first guesses, kp 2,
     impratio 1, no noslip, let the mug turn 10-19 deg in the hand during
     the lift and the disturbances).  The squeeze force of the hold test's
-    2 mm squeeze: ~2 N on a slide pad (kp_slide 1000 N/m), ~5 N at the tip
+    3 mm squeeze: ~3 N on a slide pad (kp_slide 1000 N/m), ~7 N at the tip
     of a 5 cm finger (kp 6 N m/rad).
 
     * ``timestep`` s, ``gravity`` m/s^2 (world), ``integrator`` a

@@ -25,7 +25,11 @@ class HoldSettings:
     * ``close_s`` s: the welded object, the fingers driven from the opened
       pose to the solved pose plus ``squeeze_m`` (m, along the contact
       normals, through the pose Jacobian's pseudo-inverse); targets ramp over
-      the first ``close_ramp`` fraction of the phase;
+      the first ``close_ramp`` fraction of the phase.  3 mm: with 2 mm the
+      robot pinches' verdicts (test_robot_hold.py) flipped between held and
+      slipped with sub-millimetre changes of the solved pose; with 3 mm every
+      one held at each intersection weight from 30 to 100 and under
+      0.02 rad of noise on the pose (docs/robots.md);
     * ``settle_s`` s under gravity, the object released;
     * ``lift_m`` m raised along world +Z in ``lift_s`` s (smoothstep);
     * ``disturb`` axis names, each ``disturb_s`` s with the wrist fixed and
@@ -42,7 +46,7 @@ class HoldSettings:
     """
     close_s: float = 0.3
     close_ramp: float = 0.7
-    squeeze_m: float = 0.002
+    squeeze_m: float = 0.003
     settle_s: float = 0.5
     lift_m: float = 0.1
     lift_s: float = 0.5

@@ -5,7 +5,7 @@ Each robot hand is imported into the default scene (URDF / MJCF compiled
 by MuJoCo), gets its wrapper, takes fingertip pads transferred onto the
 default box and cylinder (``assets/robot_anchors.py``: placed by the
 object's grasp frame, anchors at the object points under the pads), is
-solved with SLSQP (wrist, then all DOFs) and runs the hold test
+solved with SLSQP (wrist, then all DOFs with the intersection term) and runs the hold test
 (``solvers.sim.hold.hold_test``, default HoldSettings / SimSettings).  The
 Allegro MJCF and URDF run from tests/data (a clean clone), LEAP only with
 ../shared.  Also: the rig the bridge reads from an imported armature has
@@ -38,22 +38,6 @@ HANDS = {"allegro": DATA / "allegro_right_mjcf" / "right_hand.xml",
          "allegro_urdf": DATA / "dexurdf_allegro_right_urdf" / "allegro_hand_right.urdf",
          "leap": SHARED / "leap_right_mjcf" / "right_hand.xml", "robotiq": ROBOTIQ}
 TOY = DATA / "toy_mimic_slide" / "gripper.urdf"
-# Known failures of solvers/sim/hold.py (not this helper's file; the fixes are in the ROBOT2 report):
-# (1) open_pose: after a finger step that *reduced* the deepest penetration its "stuck" test is true
-#     (`dist.min() > last - 0.1 * step`), so it backs the wrist off along the normalised sum of the
-#     contact normals; for a fingertip pinch those normals oppose, the sum is ~0 and its direction
-#     arbitrary: the wrist wanders back and forth and the opening gives up (the default hand's wraps
-#     need the alternation, so flipping the test is no fix: it breaks test_sim_hold_default);
-# (2) _normal_rows takes mj_jac over the DOF joints only, so a finger moved through a coupling (the
-#     Robotiq's right finger follows the left driver) gets a zero row: add the coupled joints' columns
-#     by the chain rule (scene.dof_jacobian of solvers.robot.sim.RobotSimScene does; the generic
-#     SimScene has coupled_joint / coupled_dof / coupled_poly for it).
-# Strict: an xpass means a fix landed, drop that case's marker then.
-OPEN_BUG = "solvers/sim/hold.py open_pose cannot open a fingertip pinch (see the comment above)"
-KNOWN_HOLD_FAILURES = {("leap", "CE_Box"): OPEN_BUG,
-                       ("leap", "CE_Cylinder"): OPEN_BUG}
-
-
 class Imported:
     """A robot hand imported into the open scene, at the identity placement:
     armature, wrapper, model, the hand's pads and DOF map."""
@@ -107,15 +91,8 @@ def imported(registered):
     return get
 
 
-def _cases():
-    for hand in HANDS:
-        for obj in ("CE_Box", "CE_Cylinder"):
-            bug = KNOWN_HOLD_FAILURES.get((hand, obj))
-            marks = [pytest.mark.xfail(reason=bug, strict=True, raises=Exception)] if bug else []
-            yield pytest.param(hand, obj, marks=marks, id=f"{hand}-{obj}")
-
-
-@pytest.mark.parametrize("hand,obj_name", list(_cases()))
+@pytest.mark.parametrize("hand,obj_name", [(h, o) for h in HANDS for o in ("CE_Box", "CE_Cylinder")],
+                         ids=[f"{h}-{o}" for h in HANDS for o in ("CE_Box", "CE_Cylinder")])
 def test_robot_hands_hold_the_default_objects(imported, hand, obj_name):
     """Imported, wrapped, fingertip pads transferred and solved: the grasp
     holds the object (relative to the hand < 1 cm, < 10 deg) through the
@@ -126,8 +103,11 @@ def test_robot_hands_hold_the_default_objects(imported, hand, obj_name):
     assert imp.rep["unsolved_joints"] == [] and rig.n_dofs == imp.rep["dofs"]
     d = r.contact_distance
     print(f"\n{hand} {obj_name}: solve {r.status}, contact distance mean {1000 * d['mean']:.2f} mm, "
-          f"max {1000 * d['max']:.2f} mm, {r.evaluations} evaluations, {r.time:.2f} s")
-    assert r.status == "converged" and d["mean"] < 0.0045
+          f"max {1000 * d['max']:.2f} mm, deepest {1000 * r.max_depth:.2f} mm, {r.evaluations} evaluations, "
+          f"{r.time:.2f} s")
+    # the intersection term keeps the rigid skin out (LEAP without it: 13-16 mm in); the pads then stop
+    # at the surface short of their mirrored targets (LEAP 6.6-6.9 mm, Allegro 4.6-5.5 mm, Robotiq 0.3 mm)
+    assert r.status == "converged" and d["mean"] < 0.0075 and r.max_depth < 0.0025
     assert np.all(r.theta >= rig.lower - 1e-9) and np.all(r.theta <= rig.upper + 1e-9)
     h = hold_test(sim_scene(imp, rig, r.theta, ob), r.theta, ob.name)
     for p in h.phases:

@@ -61,7 +61,7 @@ def test_pinched_box_is_held_through_lift_and_disturbances():
     for p in r.phases[1:]:
         assert p.displacement_m < 0.005 and p.rotation_deg < 5.0      # well inside 1 cm / 10 deg
         assert p.contacts >= 2                                        # both pads still touch
-        assert p.max_penetration_m < 0.003                            # squeeze 2 mm, soft contacts
+        assert p.max_penetration_m < 0.003                            # squeeze 3 mm, soft contacts
     # the opening cleared the solved 1 mm penetration: pads backed off along the box normals
     assert r.open_rad > 0.001 and r.retreat_m == 0.0
     # the box went up with the gripper: world z at the end of the lift ~ +10 cm
