@@ -2,8 +2,12 @@
 """MuJoCo preview benchmark: the default hand (26 DOF) and the default objects.
 
 * model build (``solvers.sim.build_scene``: hulls, MjSpec, compile) of the
-  hand + mug, median of ``--repeats``; objects are single convex hulls (no
-  convex decomposition: CoACD is not bundled, DESIGN §5);
+  hand + each object, median of ``--repeats``, with the object as the MuJoCo
+  Preview builds it (the default ``decompose='AUTO'``: the mug and the
+  scissors as their cached convex parts, ``operators/sim/convex``) and as one
+  hull; the convex decomposition itself (CoACD, computed once, then cached on
+  the object / shipped in ``assets/convex``) timed once per non-convex object
+  (``--no-coacd`` skips it: ~45 s);
 * simulation speed: ``mj_step`` from the held mug grasp, as a multiple of
   real time, and one 24 fps frame of simulation (the live preview's work per
   frame, without the viewport);
@@ -90,19 +94,35 @@ def main(argv=None):
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--objects", nargs="*", default=list(OBJECTS))
     ap.add_argument("--write", help="write the Markdown table to this file")
+    ap.add_argument("--no-coacd", action="store_true", help="do not time the convex decomposition itself")
     args = ap.parse_args(argv)
     bpy, bridge, rig, hand = setup()
     from assets.refine_anchors import default_grasp
-    from contact_edit_ext.solvers.sim import SimObject, build_scene
+    from contact_edit_ext.operators.sim.convex import _local, object_parts
+    from contact_edit_ext.solvers.sim import SimObject, SimSettings, build_scene, decompose
     from contact_edit_ext.solvers.sim.hold import hold_test
-    rows, lines, held = [], [], 0
+    rows, lines, held, parts_rows = [], [], 0, []
     speed = None
     for name in args.objects:
         ob = bpy.data.objects[name]
         solved = default_grasp(rig, hand, bridge.surface_mesh(ob), name, tuple(ob.location))
         V, _ = bridge.world_arrays(ob)
-        objs = [SimObject(name, V)]
+        parts, info = object_parts(ob, SimSettings())
+        objs = [SimObject(name, V, parts=parts)]
         scene, t_build = median_time(lambda: build_scene(rig, solved.theta, objects=objs), args.repeats)
+        if parts is not None:
+            hull, t_hull = median_time(lambda: build_scene(rig, solved.theta, objects=[SimObject(name, V)]),
+                                       args.repeats)
+            t_coacd = float("nan")
+            if not args.no_coacd:
+                Vl, Fl, _ = _local(ob)
+                s = SimSettings()
+                _, t_coacd = median_time(lambda: decompose.convex_parts(Vl, Fl, s.decompose_threshold,
+                                                                        s.decompose_parts), 1)
+            m_hull = hull.model.body_mass[hull.object_body[name]] * 1000
+            parts_rows.append(f"| {name[3:].lower()} | {len(parts)} | {t_coacd:.1f} | {t_build * 1000:.0f} | "
+                              f"{t_hull * 1000:.0f} | {scene.model.body_mass[scene.object_body[name]] * 1000:.0f} | "
+                              f"{m_hull:.0f} |")
         if speed is None:
             speed = (name, t_build, scene.model.ngeom) + step_speed(scene, solved.theta, 1.0)
         r, t_hold = median_time(lambda: hold_test(scene, solved.theta, name, record=False), args.repeats)
@@ -115,11 +135,11 @@ def main(argv=None):
                     f"{t_build * 1000:.0f} | {t_hold:.2f} | {t_hold * 2.0 / sim:.2f} | {sim / t_hold:.1f} | "
                     f"{verdicts} | {worst.displacement_m * 1000:.1f} mm, {max(p.rotation_deg for p in r.phases):.1f} deg |")
     name, t_build, ngeom, x_real, frame, ncon = speed
-    lines.append(f"Default hand: 26 DOF, {ngeom} collision geoms (hand hulls + the object's single convex hull); "
+    lines.append(f"Default hand: 26 DOF, {ngeom} collision geoms (hand hulls + the object's colliders); "
                  f"timestep 2 ms; median of {args.repeats} runs. Hold test: close 0.3 s, settle 0.5 s, lift 10 cm "
                  f"in 0.5 s, disturbances +-x, +-y, +-z 0.25 s each (2.8 s simulated).")
     lines.append("")
-    lines.append(f"Hand + {name[3:].lower()}: model build {t_build * 1000:.0f} ms (no convex decomposition); "
+    lines.append(f"Hand + {name[3:].lower()}: model build {t_build * 1000:.0f} ms (cached convex parts); "
                  f"mj_step from the closed grasp ({ncon} contacts): {x_real:.1f}x real time; one 24 fps frame "
                  f"of simulation (live preview, without the viewport): {frame * 1000:.1f} ms.")
     lines.append("")
@@ -131,6 +151,15 @@ def main(argv=None):
     lines.append("")
     lines.append(f"Held through every phase: {held} of {len(args.objects)}. Target: a whole hold test <= 1 s "
                  "per 2 s simulated.")
+    if parts_rows:
+        lines.append("")
+        lines.append("Convex decomposition (CoACD, threshold 0.05, at most 16 parts; computed once, then cached on "
+                     "the object, and shipped for the default objects in `assets/convex`):")
+        lines.append("")
+        lines.append("| object | parts | CoACD (s, once) | build with the cached parts (ms) | build as one hull (ms) | "
+                     "mass from the parts (g) | mass as one hull (g) |")
+        lines.append("|---|---|---|---|---|---|---|")
+        lines += parts_rows
     text = "\n".join(lines)
     print(text)
     if args.write:

@@ -69,6 +69,7 @@ def model_summary(r, build_s):
         "mass_kg": {n: float(m.body_subtreemass[b]) for n, b in sim.object_body.items()}
         | {"hand": float(m.body_subtreemass[m.body("hand.base").id])},
         "volume_m3": {n: float(v) for n, v in sim.object_volume.items()},
+        "decomposition": r.decomposition,
         "contacts": int(d.ncon),
         "initial_penetration_m": float(max(0.0, -dist.min())) if len(dist) else 0.0,
         "timestep_s": float(m.opt.timestep),

@@ -42,6 +42,10 @@ class CONTACTEDIT_PT_sim(bpy.types.Panel):
         col.prop(s, "cone")
         col.prop(s, "timestep")
         col.prop(s, "density")
+        col.prop(s, "decompose")
+        sub = col.row()
+        sub.active = s.decompose != "OFF"
+        sub.prop(s, "decompose_threshold")
         col.prop(s, "table")
         row = col.row(heading="Ground")
         row.prop(s, "use_ground", text="")

@@ -38,6 +38,7 @@ class SceneRead:
     objects: dict
     sim: object
     offset: dict = field(default_factory=dict)
+    decomposition: dict = field(default_factory=dict)     # object name -> convex.object_parts' info
 
     # ------------------------------------------------------------ MuJoCo -> Blender
     def hand_motion(self, theta, base=None):
@@ -188,14 +189,23 @@ def held_object(hand_obj, target=""):
     return obj
 
 
-def sim_object(ob, density=None, static=False):
+def sim_object(ob, density=None, static=False, settings=None, info=None):
     """``solvers.sim.SimObject`` of a Blender mesh object (world space,
-    evaluated: modifiers applied)."""
-    from ...solvers.sim import SimObject
+    evaluated: modifiers applied); a free object is split into its convex
+    parts per ``settings.decompose`` (``convex.object_parts``: cached on
+    the object).  ``info``: a dict that receives the decomposition's
+    {"parts", "convex", "cached", "time_s"} under the object's name."""
+    from ...solvers.sim import SimObject, SimSettings
+    from .convex import object_parts
     V, F = bridge.world_arrays(ob, evaluated=True)
     if len(V) < 4:
         raise ContactEditError(f"{ob.name} has fewer than 4 vertices: it cannot be simulated")
-    return SimObject(ob.name, V, F, density=density, static=static)
+    parts = None
+    if not static:
+        parts, got = object_parts(ob, (SimSettings() if settings is None else settings).check())
+        if info is not None:
+            info[ob.name] = got
+    return SimObject(ob.name, V, F, density=density, static=static, parts=parts)
 
 
 def read_scene(context, armature="", hand="", target="", settings=None, table=None):
@@ -215,7 +225,8 @@ def read_scene(context, armature="", hand="", target="", settings=None, table=No
     obj = held_object(hand_obj, target)
     if obj is hand_obj or obj is arm:
         raise ContactEditError("The simulated object must not be the hand itself")
-    objects = [sim_object(obj)]
+    parts = {}
+    objects = [sim_object(obj, settings=settings, info=parts)]
     if table is not None:
         if table is obj:
             raise ContactEditError(f"{obj.name} cannot be both the held object and the table")
@@ -225,7 +236,7 @@ def read_scene(context, armature="", hand="", target="", settings=None, table=No
     # an imported hand with coupled joints (mimic, closed loops) is simulated from its own file
     sim = robot_scene_for(arm, rig, theta, objects, settings) or build_scene(rig, theta, objects, settings)
     read = SceneRead(arm=arm, hand=hand_obj, rig=rig, theta=theta, target=obj.name,
-                     objects={obj.name: obj}, sim=sim)
+                     objects={obj.name: obj}, sim=sim, decomposition=parts)
     X0 = pose_matrix(sim.data.qpos[sim.object_qpos[obj.name]:][:7])
     read.offset[obj.name] = np.linalg.inv(X0) @ np.array(obj.matrix_world)
     return read

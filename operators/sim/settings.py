@@ -24,6 +24,10 @@ CONDIM_ITEMS = [("1", "1 (frictionless)", "Normal force only"),
                 ("3", "3 (sliding)", "Sliding friction"),
                 ("4", "4 (+ torsion)", "Sliding and torsional friction (default: holds a mug)"),
                 ("6", "6 (+ rolling)", "Sliding, torsional and rolling friction")]
+DECOMPOSE_ITEMS = [("AUTO", "Auto", "Non-convex objects (a mug, scissors) collide as their convex parts (CoACD, "
+                                    "computed once and cached on the object); convex ones as one hull"),
+                   ("ON", "Always", "Every object collides as its convex parts"),
+                   ("OFF", "Off", "Every object collides as one convex hull (fast; a cup's cavity is filled)")]
 CONE_ITEMS = [("elliptic", "Elliptic", "Elliptic friction cones (default: grasps hold better)"),
               ("pyramidal", "Pyramidal", "Pyramidal friction cones (faster, looser)")]
 
@@ -43,7 +47,12 @@ def sim_props():
         "timestep": FloatProperty(name="Timestep", default=_D.timestep, min=1e-5, max=0.05, precision=4,
                                   unit="TIME_ABSOLUTE", description="Simulation step (s)"),
         "density": FloatProperty(name="Density", default=_D.density, min=1.0, max=50000.0,
-                                 description="Object density (kg/m^3): mass = hull volume x density"),
+                                 description="Object density (kg/m^3): mass = collider volume x density"),
+        "decompose": EnumProperty(name="Decompose", items=DECOMPOSE_ITEMS, default=_D.decompose,
+                                  description="Convex decomposition of the simulated objects"),
+        "decompose_threshold": FloatProperty(name="Concavity", default=_D.decompose_threshold, min=0.01, max=1.0,
+                                             description="CoACD's concavity threshold: lower makes more, finer "
+                                                         "parts (the cache is per value)"),
         "use_ground": BoolProperty(name="Ground", default=False,
                                    description="A ground plane at Ground Height"),
         "ground_height": FloatProperty(name="Ground Height", default=0.0, min=-1e4, max=1e4,
@@ -106,7 +115,8 @@ def sim_settings(src):
     properties; the ground plane when ``use_ground`` is on."""
     return dataclasses.replace(
         SimSettings(), friction=(src.friction, src.torsional, src.rolling), condim=int(src.condim),
-        cone=src.cone, timestep=src.timestep, density=src.density,
+        cone=src.cone, timestep=src.timestep, density=src.density, decompose=src.decompose,
+        decompose_threshold=src.decompose_threshold,
         ground_height=float(src.ground_height) if src.use_ground else None)
 
 

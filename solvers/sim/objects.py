@@ -63,6 +63,12 @@ class SimSettings:
     * ``hand_density`` kg/m^3 of the hand hulls, ``density`` default kg/m^3
       of objects, ``gravcomp`` (0..1) gravity compensation of the hand bodies;
     * ``max_hull_vertices`` per collider, ``split_ratio`` (see ``hulls``);
+    * ``decompose`` 'OFF' | 'AUTO' | 'ON': free objects collide as one hull,
+      as their convex parts when they are not convex (AUTO: the hull is
+      more than 5 % larger than the mesh), or always as parts;
+      ``decompose_threshold`` CoACD's concavity threshold and
+      ``decompose_parts`` the most parts (``decompose``; the Blender side
+      caches them on the object);
     * ``ground_height`` m of a horizontal plane (None: no plane).
     """
     timestep: float = 0.002
@@ -92,6 +98,9 @@ class SimSettings:
     gravcomp: float = 1.0
     max_hull_vertices: int = 64
     split_ratio: float = 3.0
+    decompose: str = "AUTO"
+    decompose_threshold: float = 0.05
+    decompose_parts: int = 16
     ground_height: float = None
 
     def check(self):
@@ -116,6 +125,10 @@ class SimSettings:
                                    "0 < dmin <= dmax < 1 and width > 0")
         if self.max_hull_vertices < 4:
             raise ContactEditError("A collision hull needs at least 4 vertices")
+        if self.decompose not in ("OFF", "AUTO", "ON"):
+            raise ContactEditError(f"decompose must be OFF, AUTO or ON, got {self.decompose!r}")
+        if not (0.0 < self.decompose_threshold <= 1.0 and self.decompose_parts >= 1):
+            raise ContactEditError("Convex decomposition needs 0 < threshold <= 1 and at least 1 part")
         return self
 
     def joint_limit_solref(self):
@@ -147,16 +160,18 @@ class SimSettings:
 @dataclass
 class SimObject:
     """A rigid object from plain arrays: ``V`` (n, 3) world-space vertices at
-    its current pose, ``F`` (m, 3) triangles (unused for now: the collider
-    is the convex hull of V), ``density`` kg/m^3 (None: the settings'
-    default), ``static`` True for a fixed body (a table box) instead of a
-    free one."""
+    its current pose, ``F`` (m, 3) triangles, ``density`` kg/m^3 (None: the
+    settings' default), ``static`` True for a fixed body (a table box)
+    instead of a free one, ``parts`` its convex decomposition (a list of
+    (k, 3) world-space point sets, ``solvers.sim.decompose``: one hull
+    collider each) or None (one collider: the convex hull of V)."""
     name: str
     V: np.ndarray
     F: np.ndarray = None
     density: float = None
     static: bool = False
     extra: dict = field(default_factory=dict)
+    parts: list = None
 
 
 def add_mesh_geom(spec, body, name, V, F, settings, hand, density=None, pos=None):
@@ -177,25 +192,30 @@ def add_mesh_geom(spec, body, name, V, F, settings, hand, density=None, pos=None
 def add_object(spec, obj, settings):
     """Add one :class:`SimObject`: a free body at the centroid of its hull
     vertices with world-aligned axes (a static body for ``static``), its hull
-    as a mesh geom of density ``obj.density``.  MuJoCo computes mass
-    (= hull volume x density) and inertia from the mesh.  Returns (body,
-    hull volume m^3)."""
+    as a mesh geom of density ``obj.density`` — or, with ``obj.parts``, one
+    hull geom per convex part (``<name>.part<i>``).  MuJoCo computes mass
+    (= hull volume x density) and inertia from the meshes.  Returns (body,
+    volume m^3: the hull's, or the sum of the parts')."""
     V = np.asarray(obj.V, float)
     if V.ndim != 2 or V.shape[1] != 3 or not np.isfinite(V).all():
         raise ContactEditError(f"Object {obj.name!r} needs finite (n, 3) vertices")
-    hull = bounded_hull(V, max(settings.max_hull_vertices, 4))
-    if hull is None:
+    cap = max(settings.max_hull_vertices, 4)
+    hulls = [bounded_hull(V, cap)] if obj.parts is None else \
+        [bounded_hull(np.asarray(p, float), cap) for p in obj.parts if len(p) >= 4]
+    hulls = [h for h in hulls if h is not None]
+    if not hulls:
         raise ContactEditError(f"Object {obj.name!r} spans no volume: it cannot be simulated")
-    HV, HF = hull
-    c = HV.mean(axis=0)
+    c = np.vstack([h[0] for h in hulls]).mean(axis=0) if obj.parts is not None else hulls[0][0].mean(axis=0)
     density = settings.density if obj.density is None else obj.density
     if not density > 0:
         raise ContactEditError(f"Object {obj.name!r} needs a density > 0 kg/m^3, got {density!r}")
     body = spec.worldbody.add_body(name=obj.name, pos=c)
     if not obj.static:
         body.add_freejoint(name=f"{obj.name}.free")
-    add_mesh_geom(spec, body, f"{obj.name}.hull", HV - c, HF, settings, hand=False, density=density)
-    return body, hull_volume(HV, HF)
+    for i, (HV, HF) in enumerate(hulls):
+        add_mesh_geom(spec, body, f"{obj.name}.hull" if obj.parts is None else f"{obj.name}.part{i}",
+                      HV - c, HF, settings, hand=False, density=density)
+    return body, float(sum(hull_volume(HV, HF) for HV, HF in hulls))
 
 
 def add_ground(spec, settings):

@@ -30,6 +30,11 @@ out["nlopt"] = nlopt.__file__
 import mujoco, mujoco.minimize, mujoco.rollout  # noqa: E402,F401
 out["mujoco"] = {"file": mujoco.__file__, "version": mujoco.__version__,
                  "minimize": mujoco.minimize.__file__, "rollout": mujoco.rollout.__file__}
+import coacd  # noqa: E402
+import trimesh  # noqa: E402
+ring = trimesh.creation.torus(major_radius=0.03, minor_radius=0.008, major_sections=24, minor_sections=10)
+parts = importlib.import_module(mod + ".solvers.sim.decompose").convex_parts(ring.vertices, ring.faces, 0.1, 8)
+out["coacd"] = {"file": coacd.__file__, "parts": len(parts)}
 
 from extpath import load_extension  # noqa: E402
 load_extension()                     # assets/ use the path-loaded package

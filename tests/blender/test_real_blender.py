@@ -115,6 +115,7 @@ def test_grasp_solves_in_real_blender(version, chroot_zip, tmp_path):
     assert mj["version"] == "4.0.1"
     for f in (mj["file"], mj["minimize"], mj["rollout"]):
         assert "/ext/.local/" in f, f                          # the bundled mujoco-core wheel
+    assert "/ext/.local/" in out["coacd"]["file"] and 4 <= out["coacd"]["parts"] <= 8   # bundled CoACD runs
     assert out["scene"]["CE_Hand"]["genus"] == 0 and out["scene"]["CE_Mug"]["genus"] == 1
     assert out["ops"] == [["FINISHED"], ["FINISHED"]]
     rep = out["report"]

@@ -34,5 +34,7 @@ def windowless_job(OT, op_name, props, extra=()):
     op.properties = NS(is_property_set=lambda name: name in props, bl_rna=NS(properties=[]))
     ctx = NS(scene=bpy.context.scene, view_layer=bpy.context.view_layer, window=None, window_manager=_WM(),
              workspace=NS(status_text_set=lambda text: None))
-    PROGRESS.update(running=True, operator=op.bl_idname, labels=[], ticks=0)
+    # as JobOperator.invoke does: nothing left from an earlier job (its done/total would end a wait loop early)
+    PROGRESS.update(running=True, operator=op.bl_idname, label="starting", done=0, total=1, fraction=0.0,
+                    ticks=0, result="", labels=[])
     return op, ctx, PROGRESS

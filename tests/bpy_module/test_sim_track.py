@@ -120,9 +120,10 @@ def test_track_reports_and_bakes_the_rig_and_the_mug(scene, tmp_path):
     theta0 = res.spline.evaluate([0.0])[0, col]
     assert np.abs(bridge.get_pose(scene.arm, rig) - theta0).max() < 1e-5
     assert np.abs(np.array(scene.mug.matrix_world) - mug0[FRAMES[0]]).max() < 1e-5
-    # the simulated mug follows the demonstration within the reported end error (measured 1.8 cm)
+    # the simulated mug follows the demonstration within the reported end error (measured 5.1 cm with the
+    # mug's convex parts, 115 g; 1.8 cm as one filled hull, 277 g)
     end = rep["completion"]["final_position_error_m"]
-    assert end < 0.05
+    assert end < 0.065
     sc_.frame_set(FRAMES[1] - 1)
     moved = np.linalg.norm(np.array(scene.mug.matrix_world)[:3, 3] - mug0[FRAMES[0]][:3, 3])
     assert moved > 0.0
@@ -130,14 +131,16 @@ def test_track_reports_and_bakes_the_rig_and_the_mug(scene, tmp_path):
 
 
 def test_the_same_seed_gives_the_same_motion(scene, tmp_path):
-    """16 samples over 0.1 s: sampled policies win some planning steps
-    (at 8 x 0.05 s the nominal always wins, whatever the seed)."""
+    """16 samples over 0.2 s: sampled policies win some planning steps
+    (at 8 x 0.05 s, and since the mug collides as its convex parts also at
+    16 x 0.1 s, the nominal always wins, whatever the seed)."""
     runs = []
     for name, seed in (("a", 5), ("b", 5), ("c", 6)):
-        rep = _track(tmp_path, name, seed=seed, samples=16, horizon=0.1)
+        rep = _track(tmp_path, name, seed=seed, samples=16, horizon=0.2)
         runs.append((rep["completion"]["final_position_error_m"], _keys(scene.arm), _keys(scene.mug)))
         _put_back(scene)
     (ea, arm_a, mug_a), (eb, arm_b, mug_b), (ec, arm_c, _) = runs
+
     assert ea == eb
     assert arm_a.keys() == arm_b.keys() and all(np.array_equal(arm_a[k], arm_b[k]) for k in arm_a)
     assert all(np.array_equal(mug_a[k], mug_b[k]) for k in mug_a)
