@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""ContactMPC benchmark and study (thesis ch. 7, issue 16) on the doorknob task.
+"""ContactMPC benchmark and study (thesis ch. 7, issue 16) on the doorknob task (and the hand-off).
 
 Bench (default):
 * one planning step (S samples x H horizon steps, ``mujoco.rollout``) at the
@@ -22,6 +22,16 @@ completion table into ``docs/contact_mpc.md`` (``--write``), the box plot
 ``out/contact_mpc_study.json``.  ``--thesis`` uses the thesis settings
 (§7.3) instead and prints the estimated cost first; ``--seeds 50 --thesis``
 is the thesis protocol.
+
+``--task handoff`` (and ``--task pour``: ``assets/mpc_pour.py``, the table
+reporting the bottle's end tilt instead of the end error) runs the same study (same settings and weights) on the
+pick-up and hand-off task (``assets/mpc_handoff.py``, the committed
+demonstration ``assets/mpc_demos/handoff.npz``), into the block
+``contact_mpc_study_handoff``, ``docs/images/contact_mpc_handoff_ttf.png`` and
+``out/contact_mpc_study_handoff.json``; its table reports, instead of the door
+and knob angles, the runs that dropped the mug, the median distance of the
+mug's end position from the demonstrated second location and the median
+largest lift.  The bench itself stays on the doorknob.
 """
 import argparse
 import copy
@@ -43,6 +53,58 @@ def setup():
     from contact_edit_ext.assets import mpc_tasks
     from contact_edit_ext.solvers.sim import mpc
     return mpc_tasks, mpc
+
+
+def _doorknob_line(c):
+    return f"door {c['door_max_deg']:5.1f} deg  knob {c['knob_max_deg']:5.1f} deg"
+
+
+def _free_line(c):
+    return (f"end {100 * c['final_position_error_m']:5.1f} cm  lift {100 * c['lift_m']:5.1f} cm  "
+            f"dropped {c['dropped']}")
+
+
+def _doorknob_cols(rs):
+    return (f"{np.median([r['door_max_deg'] for r in rs]):.1f} | "
+            f"{np.median([r['knob_max_deg'] for r in rs]):.1f}")
+
+
+def _free_cols(rs):
+    return (f"{sum(r['dropped'] for r in rs)}/{len(rs)} | "
+            f"{100 * np.median([r['final_position_error_m'] for r in rs]):.1f} | "
+            f"{100 * np.median([r['lift_m'] for r in rs]):.1f}")
+
+
+def _handoff():
+    sys.path.insert(0, str(ROOT))
+    from assets import mpc_handoff
+    return mpc_handoff.handoff_task()
+
+
+def _pour():
+    sys.path.insert(0, str(ROOT))
+    from assets import mpc_pour
+    return mpc_pour.pour_task()
+
+
+def _pour_line(c):
+    return f"tilt {c['tilt_deg']:5.1f} deg  lift {100 * c['lift_m']:5.1f} cm  dropped {c['dropped']}"
+
+
+def _pour_cols(rs):
+    return (f"{sum(r['dropped'] for r in rs)}/{len(rs)} | {np.median([r['tilt_deg'] for r in rs]):.1f} | "
+            f"{100 * np.median([r['lift_m'] for r in rs]):.1f}")
+
+
+# task -> (builder, title, per-run line, table header columns, table columns, default block / file suffix)
+TASKS = {
+    "doorknob": (lambda mpc_tasks: mpc_tasks.doorknob_task(), "Doorknob", _doorknob_line,
+                 "door max (deg, median) | knob max (deg, median)", _doorknob_cols, ""),
+    "handoff": (lambda mpc_tasks: _handoff(), "Hand-off", _free_line,
+                "dropped | end error (cm, median) | lift max (cm, median)", _free_cols, "_handoff"),
+    "pour": (lambda mpc_tasks: _pour(), "Pour", _pour_line,
+             "dropped | end tilt (deg, median) | lift max (cm, median)", _pour_cols, "_pour"),
+}
 
 
 def _grasp_state(task, mpc, settings, seconds=2.6):
@@ -150,9 +212,10 @@ def _variant(mpc, base, name):
     return base.replace(space="joint")
 
 
-def study(seeds, thesis, out_json, png, overrides=None):
+def study(seeds, thesis, out_json, png, overrides=None, task_name="doorknob"):
     mpc_tasks, mpc = setup()
-    task = mpc_tasks.doorknob_task()
+    build, title, line, _, _, _ = TASKS[task_name]
+    task = build(mpc_tasks)
     base = (mpc.THESIS if thesis else mpc.BUDGET).replace(**(overrides or {}))
     sim_seconds = task.spline.domain[1] / task.fps * base.slowdown
     # estimate from the measured cost of one planning-model step
@@ -175,16 +238,16 @@ def study(seeds, thesis, out_json, png, overrides=None):
                          "fail_time": r.ttf.fail_time, **r.completion, "wall": r.wall,
                          "improved": float((r.best > 0).mean()), "rtf": r.realtime_factor})
             print(f"{name:16s} seed {seed}: TTF {r.ttf.percent:5.1f} %  completed {r.completion['completed']}  "
-                  f"door {r.completion['door_max_deg']:5.1f} deg  knob {r.completion['knob_max_deg']:5.1f} deg  "
+                  f"{line(r.completion)}  "
                   f"wall {r.wall:5.1f} s", flush=True)
     pathlib.Path(out_json).parent.mkdir(parents=True, exist_ok=True)
     settings = {k: (v if not hasattr(v, "__dataclass_fields__") else vars(v)) for k, v in vars(base).items()}
     pathlib.Path(out_json).write_text(json.dumps({"settings": settings, "runs": runs}, indent=1, default=float))
-    _plot(runs, png, base, seeds)
-    return _table(runs, base, seeds, sim_seconds)
+    _plot(runs, png, base, seeds, title)
+    return _table(runs, base, seeds, sim_seconds, task_name)
 
 
-def _plot(runs, png, base, seeds):
+def _plot(runs, png, base, seeds, title="Doorknob"):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -198,29 +261,29 @@ def _plot(runs, png, base, seeds):
     ax.set_xticks([1, 2, 3], ["ours", "no contact term", "joint space"])
     ax.set_ylabel("time to failure (% of contact span)")
     ax.set_ylim(-5, 105)
-    ax.set_title(f"Doorknob, {seeds} seeds, {base.samples} samples, {base.horizon:g} s horizon, "
+    ax.set_title(f"{title}, {seeds} seeds, {base.samples} samples, {base.horizon:g} s horizon, "
                  f"replan {base.replan_ms:g} ms", fontsize=9)
     fig.tight_layout()
     pathlib.Path(png).parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(png)
 
 
-def _table(runs, base, seeds, sim_seconds):
+def _table(runs, base, seeds, sim_seconds, task_name="doorknob"):
+    _, _, _, header, cols, _ = TASKS[task_name]
     lines = [f"Settings: {base.samples} samples, {base.horizon:g} s horizon, simulation timestep "
              f"{base.sim_timestep * 1000:g} ms, planning timestep {base.plan_timestep * 1000:g} ms, replanning every "
              f"{base.replan_ms:g} ms, demonstration slowed {base.slowdown:g}x ({sim_seconds:.1f} s simulated), "
              f"σ² = {base.sigma2:g} per PC control point (joint space: σ = {base.joint_sigma_deg:g}° per DOF), "
              f"root σ = {base.sigma_root:g}, weights λ_o = {base.weights.object:g}, λ_c = {base.weights.contact:g}, "
              f"λ_v = {base.weights.velocity:g}, {base.threads} threads; seeds 0..{seeds - 1}.", "",
-             "| variant | runs | TTF median (%) | TTF min-max (%) | completed | door max (deg, median) | "
-             "knob max (deg, median) | wall per run (s) |", "|---|---|---|---|---|---|---|---|"]
+             f"| variant | runs | TTF median (%) | TTF min-max (%) | completed | {header} | wall per run (s) |",
+             "|---|---|---|---|---|" + "---|" * (header.count("|") + 1) + "---|"]
     for v in ("open loop (reference)",) + VARIANTS:
         rs = [r for r in runs if r["variant"] == v]
         ttf = np.array([r["ttf"] for r in rs])
         done = sum(r["completed"] for r in rs)
         lines.append(f"| {v} | {len(rs)} | {np.median(ttf):.1f} | {ttf.min():.1f}-{ttf.max():.1f} | "
-                     f"{done}/{len(rs)} | {np.median([r['door_max_deg'] for r in rs]):.1f} | "
-                     f"{np.median([r['knob_max_deg'] for r in rs]):.1f} | {np.median([r['wall'] for r in rs]):.0f} |")
+                     f"{done}/{len(rs)} | {cols(rs)} | {np.median([r['wall'] for r in rs]):.0f} |")
     return "\n".join(lines)
 
 
@@ -238,15 +301,20 @@ def main(argv=None):
     ap.add_argument("--horizon", type=float, help="study: override the horizon (s)")
     ap.add_argument("--replan-ms", type=float, help="study: override the replanning interval (ms)")
     ap.add_argument("--name", help="study: the Markdown block's name (default contact_mpc_study[_thesis])")
-    ap.add_argument("--json", default=str(ROOT / "out" / "contact_mpc_study.json"))
-    ap.add_argument("--png", default=str(ROOT / "docs" / "images" / "contact_mpc_ttf.png"))
+    ap.add_argument("--task", choices=sorted(TASKS), default="doorknob",
+                    help="study: the task (default doorknob; handoff: assets/mpc_demos/handoff.npz)")
+    ap.add_argument("--json", default=None, help="study: raw numbers (default out/contact_mpc_study<_task>.json)")
+    ap.add_argument("--png", default=None, help="study: the box plot (default docs/images/contact_mpc<_task>_ttf.png)")
     a = ap.parse_args(argv)
+    suffix = TASKS[a.task][5]
+    a.json = a.json or str(ROOT / "out" / f"contact_mpc_study{suffix}.json")
+    a.png = a.png or str(ROOT / "docs" / "images" / f"contact_mpc{suffix}_ttf.png")
     from _report import write_block
     if a.study:
         over = {k: v for k, v in (("samples", a.samples), ("horizon", a.horizon), ("replan_ms", a.replan_ms))
                 if v is not None}
-        body = study(a.seeds, a.thesis, a.json, a.png, over)
-        name = a.name or ("contact_mpc_study_thesis" if a.thesis else "contact_mpc_study")
+        body = study(a.seeds, a.thesis, a.json, a.png, over, a.task)
+        name = a.name or ("contact_mpc_study_thesis" if a.thesis else "contact_mpc_study") + suffix
     else:
         body = bench(a.repeats, a.seconds)
         name = "contact_mpc"

@@ -1,0 +1,318 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Make the ContactMPC demonstrations (issue 16) with the bpy module: the
+default hand's source motion retargeted onto the Allegro with our pipeline,
+stored as ``assets/mpc_demos/<task>.npz`` (``assets/mpc_handoff.MPCDemo``).
+
+    .venv/bin/python scripts/make_mpc_demos.py --task handoff
+    .venv/bin/python scripts/make_mpc_demos.py --task pour
+
+Pour (:func:`bottle_scene`): the same with the bottle
+(``assets/mpc_pour.bottle_mesh``) where the mug stood, the default contact
+set on it at the default cylinder's anchors, and the lift-and-pour motion
+(``assets/mpc_pour.pour_motion``).
+
+Hand-off (:func:`make_handoff`): opens ``assets/default_scene.blend``, solves
+the default mug grasp and pushes it out of the mug
+(``assets/retarget_scene.solve_mug_grasp``), puts the table under it
+(``motion.table_under``), generates the reach-grasp-lift-carry-place-release
+motion (``assets/mpc_handoff.handoff_motion``), bakes it to the
+vertex-animated source ``CE_SourceHand`` with contacts by distance (3 mm);
+imports the Allegro (``import_robot_hand``, its wrapper at a 4 mm voxel);
+annotates both hands from their bones (``annotate_from_bones``: per-finger
+axes, tip and knuckle markers; the Allegro's palm axis on its palm bone's -Z
+side, :func:`palm_axis`) and pairs them: thumb -> th, index -> ff, middle ->
+mf, ring -> rf, palm -> palm, the little finger's chart empty (its contacts
+dropped, §6.2.3), the fingertip markers of the same four fingers (Area mode,
+weight ``MARKER_WEIGHT`` 0.1; the knuckle markers pull the bigger Allegro's
+palm into the mug, see docs/contact_mpc.md); runs ``retarget_run`` over the
+whole motion (28 control points, 3 refinement rounds, 150 pairs per frame); then
+builds the MuJoCo scene (``read_scene``: the Allegro rig, the mug free, the
+table fixed; the MuJoCo panel's default settings) at the first frame and
+the task (``task_from_retarget``), checks that the stored arrays rebuild
+the same task without Blender, and saves the npz.  Prints a JSON summary.
+"""
+import argparse
+import dataclasses
+import json
+import pathlib
+import sys
+import time
+
+import numpy as np
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+OUT = ROOT / "assets" / "mpc_demos"
+ALLEGRO = ROOT / "assets" / "hands" / "allegro" / "right_hand.xml"
+MARKERS = ("tip", "knuckle")     # the markers annotate_from_bones draws
+PALM = True                       # a palm chart on the Allegro (keeps its palm on the mug, not inside it)
+USED = ("tip",)                   # the ones the demonstration uses (knuckles pull the bigger Allegro palm into the mug)
+MARKER_WEIGHT = 0.1
+FINGERS = {"thumb": "th", "index": "ff", "middle": "mf", "ring": "rf"}      # little: no Allegro finger
+
+
+def _setup():
+    for p in (ROOT, ROOT / "scripts"):
+        if str(p) not in sys.path:
+            sys.path.insert(0, str(p))
+    from extpath import load_extension
+    load_extension()
+    from contact_edit_ext import register
+    try:
+        register()
+    except ValueError:                  # already registered (the tests' fixture)
+        pass
+
+
+def _default_scene():
+    """The default scene with only the hand and the mug: (arm, hand, mug, rig,
+    hand SurfaceMesh)."""
+    import bpy
+    from assets import retarget_scene
+    from contact_edit_ext.operators import bridge
+    bpy.ops.wm.open_mainfile(filepath=str(retarget_scene.SCENE))
+    arm, hand_obj, mug_obj = (bpy.data.objects[n] for n in ("CE_HandRig", "CE_Hand", "CE_Mug"))
+    for ob in list(bpy.data.objects):
+        if ob.type == "MESH" and ob.name.startswith("CE_") and ob.name not in ("CE_Hand", "CE_Mug"):
+            bpy.data.objects.remove(ob)
+    return arm, hand_obj, mug_obj, bridge.rig_from_blender(arm, hand_obj), bridge.surface_mesh(hand_obj)
+
+
+def _bake_source(motion, rig, obj, generating):
+    """Contacts by distance, the vertex-animated source; returns the names."""
+    from assets import retarget_scene
+    from assets import motion as gen
+    from contact_edit_ext.operators import bridge
+    from contact_edit_ext.operators.retarget.importer import build_source_motion
+    import bpy
+    V, F = bridge.mesh_arrays(obj.data)
+    obj_c, hand_c = gen.contacts_by_distance(motion, V, F, retarget_scene.CONTACT_THRESHOLD)
+    objs = build_source_motion(bpy.context, motion, rig.faces, obj, object_contacts=obj_c, hand_contacts=hand_c,
+                               frame_start=retarget_scene.FRAME_START)
+    for ob in generating:                            # the generating hand takes no part in the retarget
+        ob.hide_set(True)
+    return {"source": objs["hand"].name, "object": obj.name, "table": objs["table"].name}
+
+
+def source_scene(n_frames, fps, shift):
+    """The default scene with the hand-off source motion baked: returns
+    (SourceMotion, names {source, object, table}, the generating (rig, skin))."""
+    from assets import mpc_handoff, retarget_scene
+    from assets import motion as gen
+    from contact_edit_ext.operators import bridge
+    arm, hand_obj, mug_obj, rig, hand = _default_scene()
+    mug = bridge.surface_mesh(mug_obj)
+    solid = retarget_scene.mug_solid(mug.V, mug.F, mug_obj.location)
+    theta_grasp, _, _ = retarget_scene.solve_mug_grasp(rig, hand, mug, mug_obj.location, solid=solid)
+    table = gen.table_under(mug.V, rig.skin(theta_grasp)[0])
+    motion = mpc_handoff.handoff_motion(rig, theta_grasp, np.array(mug_obj.matrix_world), table, solid, fps=fps,
+                                        n_frames=n_frames, shift=shift)
+    return motion, _bake_source(motion, rig, mug_obj, (arm, hand_obj)), (arm, hand_obj)
+
+
+def bottle_scene(n_frames, fps, density=0.3):
+    """The default scene with the bottle (``assets/mpc_pour.bottle_mesh``)
+    where the mug stood, the default contact set on it at the cylinder's
+    anchors, solved (wrist first, then all DOFs, SLSQP) and pushed out of
+    it, the lift-and-pour motion baked: as :func:`source_scene`."""
+    import bpy
+    from assets import contacts, mpc_pour
+    from assets import motion as gen
+    from contact_edit_ext.contact_edit.pairing import gather
+    from contact_edit_ext.operators import bridge
+    from contact_edit_ext.solvers import grasp
+    arm, hand_obj, mug_obj, rig, hand = _default_scene()
+    loc = np.array(mug_obj.location)
+    bpy.data.objects.remove(mug_obj)
+    V, F = mpc_pour.bottle_mesh()
+    me = bpy.data.meshes.new("CE_Bottle")
+    me.from_pydata(V.tolist(), [], F.tolist())
+    me.update()
+    bottle_obj = bpy.data.objects.new("CE_Bottle", me)
+    bpy.context.scene.collection.objects.link(bottle_obj)
+    bottle_obj.location = loc.tolist()
+    bpy.context.view_layer.update()
+    bottle = bridge.surface_mesh(bottle_obj)
+    pairs = contacts.default_object_pairs(hand, bottle, "CE_Cylinder", loc, density=density)
+    hf, hb, q, m, w = gather(pairs, bottle)
+    root = rig.dof_index(["wrist"])
+    fingers = np.setdiff1d(np.arange(rig.n_dofs), root)
+    common = dict(weights={"distance": w, "prior": grasp.default_prior_weights(rig)}, method="LD_SLSQP")
+    s1 = grasp.solve(rig, hf, hb, q, m, theta0=rig.rest_theta, locked=fingers, **common)
+    s2 = grasp.solve(rig, hf, hb, q, m, theta0=s1.theta, **common)
+    solid = gen.Solid(bottle.V, bottle.F)
+    theta_grasp = gen.push_out(rig, s2.theta, solid).theta
+    table = gen.table_under(bottle.V, rig.skin(theta_grasp)[0])
+    motion = mpc_pour.pour_motion(rig, theta_grasp, np.array(bottle_obj.matrix_world), table, solid, fps=fps,
+                                  n_frames=n_frames)
+    return motion, _bake_source(motion, rig, bottle_obj, (arm, hand_obj)), (arm, hand_obj)
+
+
+def palm_axis(wrapper, arm, side="-Z"):
+    """The Allegro's palm axis patch: ``annotate_from_bones`` draws finger
+    axes on the palm side (+Z of the Allegro's bones) but finds no skin on
+    +Z of its palm bone, whose palm side is -Z; the same construction on
+    that side.  Returns the patch name."""
+    from contact_edit_ext.contact_edit.ae import AEPatch
+    from contact_edit_ext.operators.retarget import annotations as ann
+    from contact_edit_ext.solvers.retarget.annotate import finger_axis
+    rest = ann.surface(wrapper)
+    r, _ = ann.finger_chains(arm)
+    fb = ann._finger(arm, "palm", [r], side, np.linalg.inv(np.array(wrapper.matrix_world)))
+    st = finger_axis(rest, fb).walk()
+    return ann.store.add_patch(wrapper, AEPatch.from_points(rest, st.faces, st.bary, axis=finger_axis(rest, fb),
+                                                            name="palm axis")).name
+
+
+def annotate(names, generating, tmp, markers=USED, marker_weight=MARKER_WEIGHT):
+    """Import the Allegro, annotate both hands, fill the Retarget panel;
+    returns (settings, armature, wrapper, import report)."""
+    import bpy
+    from contact_edit_ext.operators.retarget import annotations as ann
+    rep_path = pathlib.Path(tmp) / "allegro_import.json"
+    bpy.ops.contact_edit.import_robot_hand(filepath=str(ALLEGRO), wrapper_voxel=0.004, report_path=str(rep_path))
+    rep = json.loads(rep_path.read_text())
+    ob = bpy.data.objects
+    arm, wrapper = ob[rep["armature"]], ob[rep["wrapper"]]
+    g_arm, g_hand = generating
+    src = ob[names["source"]]
+    fingers = ann.annotate_from_bones(g_hand, g_arm)
+    ann.copy_by_topology(g_hand, src, groups=[f"{k} {f}" for f in fingers for k in ("tip", "knuckle")])
+    ann.annotate_from_bones(wrapper, arm, palm_axis="Z")
+    palm = palm_axis(wrapper, arm) if PALM else ""
+    s = bpy.context.scene.contact_edit_retarget
+    s.source, s.object, s.table = src, ob[names["object"]], ob[names["table"]]
+    s.target_rig, s.target_hand = arm, wrapper
+    s.charts.clear()
+    s.markers.clear()
+    for f in fingers:                                      # the little finger: an empty target chart
+        c = s.charts.add()
+        c.source_patch, c.target_patch = f"{f} axis", (f"{FINGERS[f]} axis" if f in FINGERS else
+                                                       palm if f == "palm" else "")
+    for f, t in FINGERS.items():
+        for k in markers:
+            m = s.markers.add()
+            m.source_patch, m.target_patch, m.mode, m.weight = f"{k} {f}", f"{k} {t}", "AREA", marker_weight
+    return s, arm, wrapper, rep
+
+
+def make_demo(out, n_frames=96, fps=24.0, shift=0.15, n_control=28, rounds=3, max_pairs=150, workers=1,
+                 frame_range=None, tmp=None, markers=USED, marker_weight=MARKER_WEIGHT, task="handoff"):
+    """Build, retarget, export and check the demonstration of ``task``
+    ('handoff' or 'pour'); returns
+    (MPCDemo, summary dict).  ``n_control`` control points of the retargeted
+    curves, ``rounds`` refinement rounds, ``max_pairs`` contact pairs per
+    frame, ``frame_range`` (first, last) scene frames to retarget (default
+    the whole motion: scene frames 1..n_frames)."""
+    import tempfile
+    import bpy
+    from assets import mpc_handoff
+    from contact_edit_ext.operators.retarget import state
+    from contact_edit_ext.operators.sim import scene as sc
+    from contact_edit_ext.operators.sim.settings import settings, sim_settings
+    from contact_edit_ext.operators.sim.track import object_matrices
+    from contact_edit_ext.solvers.sim.mpc.from_retarget import task_from_retarget
+    _setup()
+    tmp = pathlib.Path(tmp or tempfile.mkdtemp(prefix="mpc_demo_"))
+    t = {}
+    t0 = time.perf_counter()
+    motion, names, generating = (source_scene(n_frames, fps, shift) if task == "handoff" else
+                                 bottle_scene(n_frames, fps))
+    t["source_s"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    s, arm, wrapper, imp = annotate(names, generating, tmp, markers, marker_weight)
+    t["import_annotate_s"] = time.perf_counter() - t0
+    if frame_range is not None:
+        s.frame_start, s.frame_end = (int(f) for f in frame_range)
+    t0 = time.perf_counter()
+    rr = tmp / "retarget.json"
+    assert bpy.ops.contact_edit.retarget_run(n_control=int(n_control), rounds=int(rounds), max_pairs=int(max_pairs),
+                                             workers=int(workers), measure_every=max(1, n_frames // 4),
+                                             report_path=str(rr)) == {"FINISHED"}
+    t["retarget_s"] = time.perf_counter() - t0
+    res = state.session(bpy.context).result
+    frames = np.asarray(res.frames, np.int64)
+    mug = s.object
+    t0 = time.perf_counter()
+    M = object_matrices(bpy.context, mug, frames)             # leaves the scene at the first frame
+    # the committed demonstrations were recorded with the object as one convex hull (before the
+    # decomposition existed): keep it so a regeneration reproduces them
+    model = dataclasses.replace(sim_settings(settings(bpy.context)), decompose="OFF")
+    read = sc.read_scene(bpy.context, arm.name, wrapper.name, mug.name, model, s.table)
+    mpc_task, tmap = task_from_retarget(res, read.sim, read.rig, mug.name, M, name=task)
+    col = [res.dof_names.index(d.name) for d in read.rig.dofs]
+    theta = res.spline.evaluate(np.arange(len(frames)))[:, col]
+    table = s.table
+    meta = {"task": task, "fps": float(res.fps), "frames": [int(frames[0]), int(frames[-1])],
+            "n_frames": int(n_frames), "n_control": int(n_control), "shift_m": float(shift),
+            "attached": list(motion.attached), "phases": motion.phases, "dof_names": [d.name for d in read.rig.dofs],
+            "pairs": int(tmap.pairs), "contacts": int(tmap.contacts), "rounds": int(rounds),
+            "max_pairs": int(max_pairs), "markers": list(markers), "marker_weight": float(marker_weight),
+            "allegro_dofs": int(imp["dofs"]), "table": table.name,
+            "place_m": float(np.linalg.norm(M[-1, :3, 3] - M[0, :3, 3]))}
+    demo = mpc_handoff.demo_from_task(mpc_task, read.sim, mug.name, theta, M, meta)
+    t["task_s"] = time.perf_counter() - t0
+    check = check_rebuild(mpc_task, mpc_handoff.task_from_demo(demo))
+    demo.meta["timings_s"] = {k: round(v, 2) for k, v in t.items()}
+    demo.meta["rebuild_check"] = check
+    rep = json.loads(rr.read_text())
+    demo.meta["retarget"] = {"refine": rep["refine"], "fit": rep["fit"], "kept": rep["transfer"]["kept"],
+                             "intersection_percent": {k: rep["metrics"][k]["mean_percent"]
+                                                      for k in ("object", "self", "table")}}
+    path = mpc_handoff.save_demo(out, demo)
+    return demo, {"file": str(path), "bytes": path.stat().st_size, **{k: demo.meta[k] for k in
+                  ("pairs", "contacts", "frames", "fps", "place_m", "timings_s", "rebuild_check")},
+                  "retarget": {k: rep[k] for k in ("timings", "refine", "fit", "metrics") if k in rep}}
+
+
+def make_handoff(out, **kw):
+    return make_demo(out, task="handoff", **kw)
+
+
+def make_pour(out, **kw):
+    return make_demo(out, task="pour", **kw)
+
+
+def check_rebuild(task, again):
+    """The task rebuilt from the stored arrays must be the task built in
+    Blender: the same model sizes, geoms, and site positions at qpos0."""
+    import mujoco
+    a, b = task.model, again.model
+    assert (a.nq, a.nu, a.ngeom, a.nsite, a.nsensordata) == (b.nq, b.nu, b.ngeom, b.nsite, b.nsensordata)
+    assert np.array_equal(task.hand_geoms, again.hand_geoms) and np.array_equal(task.object_geoms, again.object_geoms)
+    assert np.array_equal(task.expected, again.expected) and np.array_equal(task.root, again.root)
+    da, db = mujoco.MjData(a), mujoco.MjData(b)
+    da.qpos[:], db.qpos[:] = task.qpos0, again.qpos0
+    mujoco.mj_forward(a, da)
+    mujoco.mj_forward(b, db)
+    site = float(np.abs(da.site_xpos - db.site_xpos).max())
+    sens = float(np.abs(da.sensordata - db.sensordata).max())
+    assert site < 1e-6 and sens < 1e-6, (site, sens)          # the MJCF round trip prints ~8 digits
+    return {"site_m": site, "sensor_m": sens}
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--task", choices=("handoff", "pour"), default="handoff")
+    ap.add_argument("--out", default=None, help="the .npz (default assets/mpc_demos/<task>.npz)")
+    ap.add_argument("--frames", type=int, default=96)
+    ap.add_argument("--fps", type=float, default=24.0)
+    ap.add_argument("--control", type=int, default=28, help="control points of the retargeted curves")
+    ap.add_argument("--range", type=int, nargs=2, default=None, metavar=("FIRST", "LAST"),
+                    help="scene frames to retarget (default: all)")
+    ap.add_argument("--rounds", type=int, default=3, help="refinement rounds")
+    ap.add_argument("--max-pairs", type=int, default=150, help="contact pairs per frame")
+    ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--markers", nargs="+", default=list(USED), choices=MARKERS)
+    ap.add_argument("--marker-weight", type=float, default=MARKER_WEIGHT)
+    a = ap.parse_args(argv)
+    _setup()
+    out = a.out or OUT / f"{a.task}.npz"
+    _, summary = make_demo(out, n_frames=a.frames, fps=a.fps, n_control=a.control, rounds=a.rounds,
+                              max_pairs=a.max_pairs, workers=a.workers, frame_range=a.range,
+                              markers=tuple(a.markers), marker_weight=a.marker_weight, task=a.task)
+    print(json.dumps(summary, indent=1, default=float))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
