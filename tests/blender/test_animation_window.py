@@ -11,7 +11,7 @@ import sys
 
 import pytest
 
-from test_real_blender import NEWEST, ROOT, chroot_zip, present, window_run  # noqa: F401
+from test_real_blender import NEWEST, ROOT, present, window_run  # noqa: F401
 
 
 @pytest.mark.parametrize("version", [NEWEST])

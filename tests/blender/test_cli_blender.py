@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from test_real_blender import ALL, ROOT, _install, _run, chroot_zip, present  # noqa: F401
+from test_real_blender import ALL, ROOT, _install, _run, present  # noqa: F401
 
 HERE = ROOT / "tests" / "blender"
 ENVELOPE = {"schema", "command", "ok", "exit_code", "file", "saved", "result"}

@@ -5,7 +5,7 @@ layered actions: tests/bpy_module/test_retarget_fcurves.py runs the same
 scenario, tests/blender/fcurves_in_blender.py, with these assertions).
 Skipped when the chroot is absent, like test_real_blender.py."""
 import pytest
-from test_real_blender import ALL, _background, _install, chroot_zip, present  # noqa: F401
+from test_real_blender import ALL, _background, _install, present  # noqa: F401
 
 LEGACY = next((v for v in ALL if tuple(map(int, v.split('.'))) < (4, 4)), None)   # Action.fcurves
 

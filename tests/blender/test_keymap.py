@@ -9,7 +9,7 @@ import ast
 
 import pytest
 
-from test_real_blender import ALL, ROOT, _background, _install, _run, chroot_zip, present  # noqa: F401
+from test_real_blender import ALL, ROOT, _background, _install, _run, present  # noqa: F401
 
 KEYMAP_PY = ROOT / "operators" / "ui" / "keymap.py"
 

@@ -9,7 +9,7 @@ test_real_blender.py.  Screenshots: out/screenshots/<version>/posed_*.png."""
 
 import pytest
 
-from test_real_blender import OLDEST, chroot_zip, window_run  # noqa: F401
+from test_real_blender import OLDEST, window_run  # noqa: F401
 
 TOL_MM = 0.5          # cursor hits vs stored points
 ON_SURFACE_MM = 0.1   # stored / drawn points vs the evaluated mesh

@@ -7,7 +7,7 @@ state: out/screenshots/5.2/."""
 import numpy as np
 import pytest
 
-from test_real_blender import NEWEST, chroot_zip, present, window_run  # noqa: F401
+from test_real_blender import NEWEST, present, window_run  # noqa: F401
 
 VERSION = NEWEST
 

@@ -6,9 +6,6 @@ there is no Blender; the window tests also skip without xvfb-run, xdotool and
 ImageMagick's import."""
 import json
 import os
-import pathlib
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -18,33 +15,37 @@ from blenders import ALL, NEWEST, OLDEST, ROOT, present  # noqa: F401
 CHROOTS = {v: (present[v].label if v in present else f"Blender {v}",) for v in ALL}   # skip messages
 
 
-@pytest.fixture(scope="session")
-def chroot_zip(tmp_path_factory):
-    """One linux zip with wheels for the Pythons of the Blenders present."""
-    if not present:
-        pytest.skip("no real Blender: set BLENDER=/path/to/blender (see tests/blender/blenders.py)")
-    out = tmp_path_factory.mktemp("dist_blender")
-    pys = sorted({b.python for b in present.values()})
-    subprocess.run([sys.executable, str(ROOT / "scripts" / "build_extension.py"), "--pythons", *pys,
-                    "--platforms", "linux-x64", "--out", str(out)], check=True)
-    return next(out.glob("contact_edit-*-linux_x64.zip"))
-
-
 def _run(blender, args, env, timeout=600):
     """Run ``args`` with ``blender`` (a blenders.Blender) as the PATH's blender."""
     return blender.run(args, env, timeout=timeout)
 
 
+_INSTALLED = {}      # (version, zip) -> a directory with the installed extension and its user config
+
+
 def _install(version, zip_path, tmp_path):
-    """Install + enable the zip in a fresh user config of that Blender: (blender, env)."""
+    """Install + enable the zip in a fresh user config of that Blender: (blender, env).
+    The install itself (~15 s) runs once per Blender and zip in a session directory;
+    each test gets its own copy of the installed extension and user config."""
+    import shutil
     if version not in present:
         pytest.skip(f"no Blender {version} (set BLENDER=/path/to/blender)")
     blender = present[version]
+    key = (version, str(zip_path))
+    if key not in _INSTALLED:
+        base = tmp_path.parent / f"installed-{version}"
+        shutil.rmtree(base, ignore_errors=True)
+        env0 = dict(os.environ, BLENDER_USER_EXTENSIONS=str(base / "ext"), BLENDER_USER_CONFIG=str(base / "config"))
+        r = _run(blender, ["blender", "--command", "extension", "install-file", "--enable", "-r", "user_default",
+                           str(zip_path)], env0)
+        assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+        _INSTALLED[key] = base
+    base = _INSTALLED[key]
+    for sub in ("ext", "config"):
+        if (base / sub).exists():
+            shutil.copytree(base / sub, tmp_path / sub, symlinks=True, dirs_exist_ok=True)
     env = dict(os.environ, BLENDER_USER_EXTENSIONS=str(tmp_path / "ext"),
                BLENDER_USER_CONFIG=str(tmp_path / "config"))
-    r = _run(blender, ["blender", "--command", "extension", "install-file", "--enable", "-r", "user_default",
-                       str(zip_path)], env)
-    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
     return blender, env
 
 

@@ -13,7 +13,7 @@ import sys
 
 import pytest
 
-from test_real_blender import CHROOTS, NEWEST, ROOT, chroot_zip, present, window_run  # noqa: F401
+from test_real_blender import CHROOTS, NEWEST, ROOT, present, window_run  # noqa: F401
 
 RANGE = (5, 28)          # 24 of the demo's 36 frames (CI time), reach to release
 

@@ -9,10 +9,10 @@ Screenshots: out/screenshots/<version>/sim_panel.png (docs/images has
 copies as sim_panel_<version>.png)."""
 import pytest
 
-from test_real_blender import NEWEST, chroot_zip, window_run  # noqa: F401
+from test_real_blender import ALL, window_run  # noqa: F401
 
 
-@pytest.mark.parametrize("version", [NEWEST])   # the oldest: the posed loop and the modal solve (CI time)
+@pytest.mark.parametrize("version", ALL)        # issue 13: the live preview in both Blenders
 def test_live_preview_runs_and_esc_restores_in_a_real_window(version, chroot_zip, tmp_path):
     rec = window_run(version, chroot_zip, tmp_path, "gui_sim_live.py", shots="sim_*.png",
                      state_name="sim_live_state.json", timeout=240)
