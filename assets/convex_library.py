@@ -24,7 +24,7 @@ def main(argv=None):
     load_extension()
     import bpy
     import numpy as np
-    from contact_edit_ext.operators.sim.convex import _local
+    from contact_edit_ext.operators.sim.convex import local_mesh
     from contact_edit_ext.solvers.sim import SimSettings, decompose as dc
     s = SimSettings()
     bpy.ops.wm.open_mainfile(filepath=args.scene)
@@ -33,7 +33,7 @@ def main(argv=None):
     for ob in sorted(bpy.data.objects, key=lambda o: o.name):
         if ob.type != "MESH" or not ob.name.startswith("CE_") or ob.name == "CE_Hand":
             continue
-        V, F, _ = _local(ob)
+        V, F, _ = local_mesh(ob)
         if not dc.needs_decomposition(V, F):
             print(f"{ob.name:12s} convex: one hull")
             continue

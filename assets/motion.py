@@ -354,7 +354,7 @@ def push_out(rig, theta, solid, clearance=0.0, margin=2e-4, step=0.002, iteratio
     others and to the root).  As in the hold test the root only backs off
     (translates): a turned wrist would swing the far side of the hand into
     the table.  A :class:`PushOut`."""
-    from scipy.optimize import lsq_linear
+    from contact_edit_ext.solvers.sim.hold import bounded_step
     roots = root_dofs(rig)
     fingers = np.setdiff1d(np.arange(rig.n_dofs), roots)
     scale = np.array([100.0 if d.kind == "loc" else 1.0 for d in rig.dofs])     # per cm / per rad
@@ -376,10 +376,8 @@ def push_out(rig, theta, solid, clearance=0.0, margin=2e-4, step=0.002, iteratio
         _, _, JP, _ = rig.jacobians(th, rig.vertex_binding(bad))
         A = np.einsum("kc,kdc->kd", n[bad], JP)
         b = np.clip(d[bad] + margin, 0.0, step)
-        M = np.vstack([A, damping * step * np.diag(scale)])
         lower = np.where(turn, np.minimum(lo - th, 0.0), 0.0)
-        upper = np.where(turn, np.maximum(hi - th, 0.0), 0.0) + 1e-15
-        r = lsq_linear(M, np.concatenate([b, np.zeros(rig.n_dofs)]), bounds=(lower, upper), lsmr_tol="auto")
-        th = th + r.x
+        upper = np.where(turn, np.maximum(hi - th, 0.0), 0.0)
+        th = th + bounded_step(A, b, lower, upper, damping * step * scale)
     raise ContactEditError(f"The hand could not be moved out of the object in {iterations} steps "
                            f"(still {worst * 1e3:.2f} mm in)")

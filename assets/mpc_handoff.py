@@ -215,6 +215,20 @@ def load_demo(path=DEMO):
         return MPCDemo(scene_xml=str(z["scene_xml"]), object_name=str(z["object_name"]), meta=meta, **kw)
 
 
+def drop_and_lift(q, demo_z, rest_z):
+    """(max_drop_m, lift_m) of the simulated object positions ``q`` (N, >= 3;
+    row i at frame (i + 1) / N * (F - 1) of the demonstration): the largest
+    shortfall below the demonstrated height ``demo_z`` (F,) while the
+    demonstration holds the object ``AIR_M`` above ``rest_z``, and the
+    highest simulated lift above ``rest_z``."""
+    F = len(demo_z)
+    frames = (np.arange(1, len(q) + 1) / len(q)) * (F - 1)
+    zd = np.interp(frames, np.arange(F), demo_z)
+    air = zd >= rest_z + AIR_M
+    drop = float((zd - q[:, 2])[air].max()) if air.any() else 0.0
+    return drop, float(q[:, 2].max() - rest_z)
+
+
 def handoff_completion(object_demo, object_qpos, rest_z):
     """callable(qpos (N, nq)) -> the completion dict (see the module doc):
     ``final_position_error_m``, ``final_rotation_error_deg``,
@@ -225,21 +239,17 @@ def handoff_completion(object_demo, object_qpos, rest_z):
     demonstration (row i at frame (i + 1) / N * (F - 1))."""
     demo = np.asarray(object_demo, float)
     qadr = np.asarray(object_qpos, np.int64)
-    F = len(demo)
 
     def completion(qpos):
         q = np.asarray(qpos)[:, qadr]
-        frames = (np.arange(1, len(q) + 1) / len(q)) * (F - 1)
-        zd = np.interp(frames, np.arange(F), demo[:, 2])
-        air = zd >= rest_z + AIR_M
-        drop = float((zd - q[:, 2])[air].max()) if air.any() else 0.0
+        drop, lift = drop_and_lift(q, demo[:, 2], rest_z)
         end = q[-1]
         err = float(np.linalg.norm(end[:3] - demo[-1, :3]))
         dot = abs(float(end[3:] @ demo[-1, 3:]) / max(np.linalg.norm(end[3:]), 1e-12))
         dropped = bool(drop > DROP_M)
         return {"final_position_error_m": err,
                 "final_rotation_error_deg": float(np.degrees(2 * np.arccos(min(1.0, dot)))),
-                "max_drop_m": drop, "lift_m": float(q[:, 2].max() - rest_z), "dropped": dropped,
+                "max_drop_m": drop, "lift_m": lift, "dropped": dropped,
                 "completed": bool(err <= PLACE_M and not dropped)}
     return completion
 

@@ -29,7 +29,7 @@ World frame, metres, radians.
 import numpy as np
 
 from . import mpc_handoff
-from .mpc_handoff import AIR_M, DROP_M
+from .mpc_handoff import DROP_M
 
 DEMO = mpc_handoff.ROOT / "mpc_demos" / "pour.npz"
 BODY_R, BODY_H, NECK_R, SHOULDER, NECK_L = 0.03, 0.12, 0.012, 0.03, 0.04
@@ -89,19 +89,15 @@ def pour_completion(object_demo, object_qpos, rest_z):
     from scipy.spatial.transform import Rotation
     demo = np.asarray(object_demo, float)
     qadr = np.asarray(object_qpos, np.int64)
-    F = len(demo)
     up = Rotation.from_quat(demo[0, [4, 5, 6, 3]]).as_matrix().T @ [0.0, 0.0, 1.0]   # body axis upright at rest
 
     def completion(qpos):
         q = np.asarray(qpos)[:, qadr]
-        frames = (np.arange(1, len(q) + 1) / len(q)) * (F - 1)
-        zd = np.interp(frames, np.arange(F), demo[:, 2])
-        air = zd >= rest_z + AIR_M
-        drop = float((zd - q[:, 2])[air].max()) if air.any() else 0.0
+        drop, lift = mpc_handoff.drop_and_lift(q, demo[:, 2], rest_z)
         tilt = tilt_of(q[:, 3:], up)
         dropped = bool(drop > DROP_M)
         return {"tilt_deg": float(np.degrees(tilt[-1])), "max_tilt_deg": float(np.degrees(tilt.max())),
-                "max_drop_m": drop, "lift_m": float(q[:, 2].max() - rest_z),
+                "max_drop_m": drop, "lift_m": lift,
                 "final_position_error_m": float(np.linalg.norm(q[-1, :3] - demo[-1, :3])), "dropped": dropped,
                 "completed": bool(tilt[-1] >= TILT_DONE and not dropped)}
     return completion

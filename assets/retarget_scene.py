@@ -84,17 +84,10 @@ def solve_mug_grasp(rig, hand, mug, mug_location, density=0.3, solid=None):
     the wall; the pushed pose touches the mug (deepest skin vertex at most
     0 m in) without penetrating it.  Returns (theta, solve result,
     ``motion.PushOut``)."""
-    from contact_edit_ext.contact_edit.pairing import gather
-    from contact_edit_ext.solvers import grasp
     from .contacts import default_mug_pairs
-    pairs = default_mug_pairs(hand, mug, mug_location, density=density)
-    hf, hb, q, m, w = gather(pairs, mug)
-    root = rig.dof_index(["wrist"])
-    fingers = np.setdiff1d(np.arange(rig.n_dofs), root)
-    common = dict(weights={"distance": w, "prior": grasp.default_prior_weights(rig)}, method="LD_SLSQP")
-    s1 = grasp.solve(rig, hf, hb, q, m, theta0=rig.rest_theta, locked=fingers, **common)
-    s2 = grasp.solve(rig, hf, hb, q, m, theta0=s1.theta, **common)
     from .motion import push_out
+    from .refine_anchors import solve
+    s2 = solve(rig, default_mug_pairs(hand, mug, mug_location, density=density), mug)
     out = push_out(rig, s2.theta, mug_solid(mug.V, mug.F, mug_location) if solid is None else solid)
     return out.theta, s2, out
 

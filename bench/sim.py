@@ -98,7 +98,7 @@ def main(argv=None):
     args = ap.parse_args(argv)
     bpy, bridge, rig, hand = setup()
     from assets.refine_anchors import default_grasp
-    from contact_edit_ext.operators.sim.convex import _local, object_parts
+    from contact_edit_ext.operators.sim.convex import local_mesh, object_parts
     from contact_edit_ext.solvers.sim import SimObject, SimSettings, build_scene, decompose
     from contact_edit_ext.solvers.sim.hold import hold_test
     rows, lines, held, parts_rows = [], [], 0, []
@@ -115,7 +115,7 @@ def main(argv=None):
                                        args.repeats)
             t_coacd = float("nan")
             if not args.no_coacd:
-                Vl, Fl, _ = _local(ob)
+                Vl, Fl, _ = local_mesh(ob)
                 s = SimSettings()
                 _, t_coacd = median_time(lambda: decompose.convex_parts(Vl, Fl, s.decompose_threshold,
                                                                         s.decompose_parts), 1)

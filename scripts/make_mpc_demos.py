@@ -115,11 +115,9 @@ def bottle_scene(n_frames, fps, density=0.3):
     anchors, solved (wrist first, then all DOFs, SLSQP) and pushed out of
     it, the lift-and-pour motion baked: as :func:`source_scene`."""
     import bpy
-    from assets import contacts, mpc_pour
+    from assets import contacts, mpc_pour, refine_anchors
     from assets import motion as gen
-    from contact_edit_ext.contact_edit.pairing import gather
     from contact_edit_ext.operators import bridge
-    from contact_edit_ext.solvers import grasp
     arm, hand_obj, mug_obj, rig, hand = _default_scene()
     loc = np.array(mug_obj.location)
     bpy.data.objects.remove(mug_obj)
@@ -132,13 +130,8 @@ def bottle_scene(n_frames, fps, density=0.3):
     bottle_obj.location = loc.tolist()
     bpy.context.view_layer.update()
     bottle = bridge.surface_mesh(bottle_obj)
-    pairs = contacts.default_object_pairs(hand, bottle, "CE_Cylinder", loc, density=density)
-    hf, hb, q, m, w = gather(pairs, bottle)
-    root = rig.dof_index(["wrist"])
-    fingers = np.setdiff1d(np.arange(rig.n_dofs), root)
-    common = dict(weights={"distance": w, "prior": grasp.default_prior_weights(rig)}, method="LD_SLSQP")
-    s1 = grasp.solve(rig, hf, hb, q, m, theta0=rig.rest_theta, locked=fingers, **common)
-    s2 = grasp.solve(rig, hf, hb, q, m, theta0=s1.theta, **common)
+    s2 = refine_anchors.solve(rig, contacts.default_object_pairs(hand, bottle, "CE_Cylinder", loc, density=density),
+                              bottle)                  # the demo's staged solve
     solid = gen.Solid(bottle.V, bottle.F)
     theta_grasp = gen.push_out(rig, s2.theta, solid).theta
     table = gen.table_under(bottle.V, rig.skin(theta_grasp)[0])

@@ -250,14 +250,15 @@ class GraspObjective:
         P, U = self.rig.skin(th, self.bind)
         return self._res(th, P, U)
 
-    def _res(self, th, P, U):
+    def _res(self, th, P, U, depth=None):
+        """The residual vector; ``depth`` the obstacle depths at th if known."""
         rd = (np.sqrt(self.wd)[:, None] * (P - self.q) / self.u).ravel()
         rn = np.sqrt(self.wn) * (1.0 + (U * self.m).sum(axis=1))
         rp = np.sqrt(self.wp) * (th - self.prior) / self.scale
         if self.obstacle is None:
             return np.concatenate([rd, rn, rp])
-        ri = np.sqrt(self.wi) * self.depths(th)[0] / self.u
-        return np.concatenate([rd, rn, rp, ri])
+        d = self.depths(th)[0] if depth is None else depth
+        return np.concatenate([rd, rn, rp, np.sqrt(self.wi) * d / self.u])
 
     def residual_jacobian(self, x):
         th = self.full(x)
@@ -266,7 +267,7 @@ class GraspObjective:
         Jd = (np.sqrt(self.wd)[:, None, None] / self.u * JP.transpose(0, 2, 1)).reshape(3 * n, D)
         Jn = np.sqrt(self.wn)[:, None] * (JU * self.m[:, None, :]).sum(axis=2)
         Jp = np.diag(np.sqrt(self.wp) / self.scale)
-        blocks = [Jd, Jn, Jp]
+        blocks, d = [Jd, Jn, Jp], None
         if self.obstacle is not None:                    # d depth / d theta = -n_out . dP/dtheta, inside only
             d, nv = self.depths(th)
             Ji = np.zeros((len(d), D))
@@ -276,7 +277,7 @@ class GraspObjective:
                 Ji[k] = -np.sqrt(self.wi) / self.u * np.einsum("kc,kdc->kd", nv[k], JPk)
             blocks.append(Ji)
         J = np.vstack(blocks)[:, self.free]
-        return self._res(th, P, U), J
+        return self._res(th, P, U, d), J
 
 
 @dataclass

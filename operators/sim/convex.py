@@ -17,7 +17,7 @@ import time
 import numpy as np
 
 from ...contact_edit.errors import ContactEditError
-from ..bridge.mesh import evaluated_arrays
+from ..bridge.mesh import evaluated_arrays, transform
 
 PROP = "contact_edit_convex"
 LIBRARY = pathlib.Path(__file__).resolve().parents[2] / "assets" / "convex"
@@ -36,17 +36,18 @@ def library_parts(key):
         return dc.unpack(z["counts"], z["points"])
 
 
-def _local(ob):
+def local_mesh(ob):
     """(V, F, M): the evaluated mesh in the object's frame and its world matrix."""
     import bpy
     V, F, M = evaluated_arrays(ob, bpy.context.evaluated_depsgraph_get())
     return np.asarray(V, float), np.asarray(F, np.int64), np.asarray(M, float)
 
 
-def object_parts(ob, settings):
+def object_parts(ob, settings, local=None):
     """(parts or None, info): the convex parts of ``ob`` in world space for
     ``settings.decompose`` ('OFF': None; 'AUTO': None for a convex mesh),
-    from the object's cache when it matches, else computed and cached.
+    from the object's cache when it matches, else computed and cached;
+    ``local`` its :func:`local_mesh` if already read.
     ``info`` {"parts": count, "convex": bool, "source": 'object' (its
     cache) | 'library' | 'computed' (None for a convex mesh found now),
     "time_s": s}."""
@@ -54,7 +55,7 @@ def object_parts(ob, settings):
     mode = settings.decompose
     if mode == "OFF":
         return None, {"parts": 1, "convex": None, "source": None, "time_s": 0.0}
-    V, F, M = _local(ob)
+    V, F, M = local_mesh(ob) if local is None else local
     key = dc.fingerprint(V, F, settings.decompose_threshold, settings.decompose_parts)
     t0 = time.perf_counter()
     cache = ob.get(PROP)
@@ -81,11 +82,5 @@ def object_parts(ob, settings):
             ob[PROP] = {"key": key, "counts": counts, "points": points.tolist()}
     if parts is None:
         return None, {"parts": 1, "convex": True, "source": source, "time_s": time.perf_counter() - t0}
-    world = [p @ M[:3, :3].T + M[:3, 3] for p in parts]
+    world = [transform(M, p) for p in parts]
     return world, {"parts": len(world), "convex": False, "source": source, "time_s": time.perf_counter() - t0}
-
-
-def drop_cache(ob):
-    """Forget ``ob``'s cached decomposition (it is computed again on use)."""
-    if PROP in ob:
-        del ob[PROP]

@@ -196,13 +196,14 @@ def sim_object(ob, density=None, static=False, settings=None, info=None):
     the object).  ``info``: a dict that receives the decomposition's
     {"parts", "convex", "cached", "time_s"} under the object's name."""
     from ...solvers.sim import SimObject, SimSettings
-    from .convex import object_parts
-    V, F = bridge.world_arrays(ob, evaluated=True)
+    from .convex import local_mesh, object_parts
+    local = local_mesh(ob)                          # the evaluated mesh, read once
+    V, F = bridge.transform(local[2], local[0]), local[1]
     if len(V) < 4:
         raise ContactEditError(f"{ob.name} has fewer than 4 vertices: it cannot be simulated")
     parts = None
     if not static:
-        parts, got = object_parts(ob, (SimSettings() if settings is None else settings).check())
+        parts, got = object_parts(ob, (SimSettings() if settings is None else settings).check(), local)
         if info is not None:
             info[ob.name] = got
     return SimObject(ob.name, V, F, density=density, static=static, parts=parts)

@@ -41,7 +41,7 @@ from ...contact_edit.errors import ContactEditError
 from .phases import (AXIS_DIRECTIONS, HoldResult, HoldSettings, PhaseResult, SimTrajectory, drift,
                      relative_pose, verdict)
 
-__all__ = ["HoldResult", "HoldSettings", "PhaseResult", "SimTrajectory", "hold_test", "open_pose",
+__all__ = ["HoldResult", "HoldSettings", "PhaseResult", "SimTrajectory", "bounded_step", "hold_test", "open_pose",
            "squeeze_targets", "object_contacts"]
 
 
@@ -77,12 +77,17 @@ def _finger_dofs(scene):
     return np.array([k for k in range(len(scene.dof_joint)) if k not in root], np.int64)
 
 
-def _clip_theta(scene, theta):
+def _dof_bounds(scene):
+    """(lo, hi) (D,) rig units: the DOF joints' ranges (unlimited: -inf, inf)."""
     m = scene.model
     lim = m.jnt_limited[scene.dof_joint].astype(bool)
     lo = np.where(lim, m.jnt_range[scene.dof_joint, 0] / scene.dof_scale, -np.inf)
     hi = np.where(lim, m.jnt_range[scene.dof_joint, 1] / scene.dof_scale, np.inf)
-    return np.clip(theta, lo, hi)
+    return lo, hi
+
+
+def _clip_theta(scene, theta):
+    return np.clip(theta, *_dof_bounds(scene))
 
 
 def _dof_jacobian(scene, data, point, body):
@@ -158,10 +163,11 @@ def _open_wrist_first(scene, data, theta, body, settings):
     return None
 
 
-def _opening_step(A, b, lower, upper, scale):
+def bounded_step(A, b, lower, upper, scale):
     """The bounded damped least-squares step x of A x = b: lower <= x <=
-    upper, damping ``scale`` per unit of x (the minimum-norm change when
-    the rows can be met)."""
+    upper, damping ``scale`` (per unit of x) on each x (the minimum-norm
+    change when the rows can be met).  The openings' step: the fallback
+    here and ``assets.motion.push_out``."""
     from scipy.optimize import lsq_linear
     M = np.vstack([A, np.diag(scale)])
     return lsq_linear(M, np.concatenate([b, np.zeros(len(scale))]), bounds=(lower, upper + 1e-15),
@@ -180,8 +186,7 @@ def _open_least_squares(scene, data, theta, body, settings):
     opening sends the wrist back and forth between them."""
     m, s = scene.model, settings
     mask, fingers = _hand_geom_mask(m), _finger_dofs(scene)
-    lo = np.array(_clip_theta(scene, np.full(len(theta), -np.inf)))
-    hi = np.array(_clip_theta(scene, np.full(len(theta), np.inf)))
+    lo, hi = _dof_bounds(scene)
     th, retreat = _clip_theta(scene, np.asarray(theta, float)).copy(), np.zeros(3)
     margin0 = m.geom_margin.copy()
     damp = np.concatenate([np.full(len(fingers), 0.05 * s.open_step_m), np.full(3, 5.0 * s.open_step_m)])
@@ -200,7 +205,7 @@ def _open_least_squares(scene, data, theta, body, settings):
                     return th, base, retreat, (-retreat / norm if norm > 0 else np.zeros(3))
             b = np.clip(s.open_margin_m - dist, 0.0, s.open_step_m)      # clearance to gain per contact
             A = np.hstack([-_normal_rows(scene, data, n, pos, geom, fingers), -n])    # d clearance / d x
-            x = _opening_step(A, b, np.concatenate([np.minimum(lo[fingers] - th[fingers], 0.0),
+            x = bounded_step(A, b, np.concatenate([np.minimum(lo[fingers] - th[fingers], 0.0),
                                                     np.full(3, -s.open_step_m)]),
                               np.concatenate([np.maximum(hi[fingers] - th[fingers], 0.0),
                                               np.full(3, s.open_step_m)]), damp)

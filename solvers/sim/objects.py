@@ -14,6 +14,7 @@ import mujoco
 import numpy as np
 
 from ...contact_edit.errors import ContactEditError
+from .decompose import MAX_PARTS, MODES as DECOMPOSE_MODES, THRESHOLD
 from .hulls import bounded_hull, hull_volume
 
 # collision filter bits: hand geoms never touch each other (the skin hulls of
@@ -99,8 +100,8 @@ class SimSettings:
     max_hull_vertices: int = 64
     split_ratio: float = 3.0
     decompose: str = "AUTO"
-    decompose_threshold: float = 0.05
-    decompose_parts: int = 16
+    decompose_threshold: float = THRESHOLD
+    decompose_parts: int = MAX_PARTS
     ground_height: float = None
 
     def check(self):
@@ -125,7 +126,7 @@ class SimSettings:
                                    "0 < dmin <= dmax < 1 and width > 0")
         if self.max_hull_vertices < 4:
             raise ContactEditError("A collision hull needs at least 4 vertices")
-        if self.decompose not in ("OFF", "AUTO", "ON"):
+        if self.decompose not in DECOMPOSE_MODES:
             raise ContactEditError(f"decompose must be OFF, AUTO or ON, got {self.decompose!r}")
         if not (0.0 < self.decompose_threshold <= 1.0 and self.decompose_parts >= 1):
             raise ContactEditError("Convex decomposition needs 0 < threshold <= 1 and at least 1 part")
