@@ -173,7 +173,9 @@ def targets_comparison(images=None, n_frames=48, n_control=18, fps=30.0, every=4
     different targets (the test data of tests/bpy_module/test_retarget_targets.py):
     ``retarget_run`` EXEC, then the baselines from our fitted root with our
     refinement and fit, the authors' per-frame solve (LD_MMA) from our
-    pass-1 root, each measured on our transferred contacts; once per chart
+    pass-1 root, each measured on our transferred contacts; ours as the plain
+    fit (``correct_iterations=0``) and as ``retarget_run`` bakes it by default
+    (``refine.correct`` on that fit); once per chart
     chart-scale mode in ``scales`` (the panel's Chart Scales: 'explicit' =
     lambda = 1, 'auto' = ``annotate.auto_scales``).  Writes
     ``retarget_<target>[_auto].png`` plots into ``images`` when given.
@@ -208,7 +210,7 @@ def targets_comparison(images=None, n_frames=48, n_control=18, fps=30.0, every=4
         rep_path = pathlib.Path(tempfile.mkdtemp()) / "run.json"
         t0 = time.perf_counter()
         bpy.ops.contact_edit.retarget_run(n_control=n_control, measure_every=every, rounds=rounds,
-                                          report_path=str(rep_path))
+                                          correct_iterations=0, report_path=str(rep_path))
         t_run = time.perf_counter() - t0
         sess = state.session(bpy.context)
         prob, res, rig, seq = sess.problem, sess.result, sess.rig, sess.seq
@@ -218,7 +220,10 @@ def targets_comparison(images=None, n_frames=48, n_control=18, fps=30.0, every=4
         lo, hi = pipeline.fit_bounds(rig)
         names = list(sess.markers.names)
         tips = [names.index(n) for n in TIPS]
-        curves = {"ours": ours}
+        # "ours" is the plain fit (Curve Correction 0); the curve retarget_run and pipeline.run bake by default:
+        # the fit's control points solved for Eq. 6.3 over all frames (refine.correct)
+        corrected = refine.correct(prob, res.spline, lo, hi, threshold=500.0).evaluate(np.arange(F))
+        curves = {"ours": ours, "ours, corrected curve": corrected}
         for name, B in (("fingertip IK", baselines.fingertip_from_markers(prob, tips)),
                         ("DexPilot", baselines.dexpilot_from_markers(prob, tips, names.index(PALM)))):
             curves[name] = baselines.smoothed(B, ours, n_control, lo, hi, rounds=rounds)[0]

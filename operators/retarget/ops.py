@@ -57,12 +57,13 @@ class _Step(JobOperator):
         """The pipeline options (operator's, or the panel's)."""
         from ...solvers.retarget.pipeline import RetargetOptions
         src = settings(context) if self.use_panel_settings else self
-        w = {k: getattr(src, f"weight_{k}") for k in ("marker", "distance", "normal", "table", "prior")}
+        w = {k: getattr(src, f"weight_{k}") for k in ("marker", "distance", "normal", "table", "object", "prior")}
         self.measure_step = src.measure_every
         return RetargetOptions(contact_mode=src.contact_mode.lower(), contact_threshold=src.contact_threshold,
                                pair_cutoff=src.pair_cutoff, max_pairs=src.max_pairs, workers=src.workers,
                                acc_threshold=src.acc_threshold,
-                               rounds=src.rounds, n_control=src.n_control, weights=w).check()
+                               rounds=src.rounds, n_control=src.n_control, weights=w,
+                               contact_loss=src.contact_loss.lower(), correct=src.correct_iterations).check()
 
     def objects(self, context):
         """Write the operator's object choices into the panel settings (so
@@ -155,7 +156,7 @@ class _Step(JobOperator):
             raise ContactEditError(f"{s.target_rig.name} is driven by constraints or drivers: retarget onto its "
                                    "deform rig (a plain armature + skin) for now")
         prob = build_problem(sess.seq, rig, sess.transferred, sess.markers, opt.weights,
-                             length_unit=opt.length_unit)
+                             length_unit=opt.length_unit, contact_loss=opt.contact_loss)
         res = RetargetResult([d.name for d in rig.dofs], [d.kind for d in rig.dofs], sess.seq.frames, sess.seq.fps,
                              contacts=sess.transferred)
         box = {}
@@ -175,7 +176,7 @@ class _Step(JobOperator):
         sess.rig, sess.problem, sess.result, sess.target = rig, prob, res, s.target_rig.name
         sess.finish("solve")
         self.rep["solve"] = dict(res.timings, frames=int(prob.n_frames), dofs=int(rig.n_dofs),
-                                 workers=int(opt.workers))
+                                 workers=int(opt.workers), weights={k: float(v) for k, v in prob.weights.items()})
 
     def stage_refine(self, context, opt):
         from ...solvers.retarget import passes, refine
@@ -211,9 +212,21 @@ class _Step(JobOperator):
         fitted = res.spline.evaluate(np.arange(len(res.frames)))
         ok = ~res.invalid
         err = np.abs(fitted - res.theta)[ok]
-        sess.finish("fit")
         self.rep["fit"] = {"n_control": int(n), "max_abs_residual": float(err.max()) if err.size else 0.0,
                            "rms_residual": float(np.sqrt((err ** 2).mean())) if err.size else 0.0}
+        if opt.correct:
+            # the fitted curve itself brought onto every frame's contacts (refine.correct)
+            from ...solvers.retarget import refine
+            t = time.perf_counter()
+            box.clear()
+            res.spline = yield from in_thread(
+                lambda: refine.correct(sess.problem, res.spline, *fit_bounds(rig), threshold=opt.acc_threshold,
+                                       iterations=opt.correct), box, "correcting the curve")
+            res.timings["correct_s"] = time.perf_counter() - t
+            c = res.spline.info["correction"]
+            self.rep["fit"]["correction"] = {"iterations": int(c["iterations"]), "loss": c["loss"],
+                                             "objective": [float(v) for v in c["objective"]]}
+        sess.finish("fit")
         path = settings(context).result_path
         if path:
             full = bpy.path.abspath(path)

@@ -74,11 +74,12 @@ def _options(layout, s):
     col = body.column(align=True)
     col.prop(s, "contact_mode")
     col.prop(s, "contact_threshold" if s.contact_mode == "DISTANCE" else "pair_cutoff")
-    for p in ("max_pairs", "reference_frame", "n_control", "acc_threshold", "rounds", "workers", "measure_every"):
+    for p in ("max_pairs", "reference_frame", "contact_loss", "n_control", "acc_threshold", "rounds",
+              "correct_iterations", "workers", "measure_every"):
         col.prop(s, p)
     col = body.column(align=True)
     col.label(text="Weights")
-    for w in ("marker", "distance", "normal", "table", "prior"):
+    for w in ("marker", "distance", "normal", "table", "object", "prior"):
         col.prop(s, f"weight_{w}")
     body.prop(s, "result_path")
 

@@ -8,6 +8,7 @@ from bpy.props import (CollectionProperty, EnumProperty, FloatProperty, IntPrope
                        StringProperty)
 
 from ...solvers.retarget.problem import DEFAULT_WEIGHTS as W
+from ...solvers.retarget.refine import CORRECT_ITER
 from ..grasp.settings import _is_armature, _is_mesh   # the pointer polls, one definition
 
 MAX_WEIGHT = 1e6
@@ -83,6 +84,15 @@ def pipeline_props():
                               description="Refinement rounds at most"),
         "n_control": IntProperty(name="Control Points", default=80, min=4, max=100000,
                                  description="Control points of the B-spline per DOF"),
+        "contact_loss": EnumProperty(name="Contact Loss", default="L1", items=(
+            ("L1", "L1", "Contact distances minimised unsquared (reweighted least squares): what the contact "
+                         "distance metric averages; a few unreachable pairs do not drag the hand"),
+            ("L2", "L2", "Squared contact distances, thesis Eq. 6.3 as written")),
+            description="How the per-frame solve weighs the contact distances"),
+        "correct_iterations": IntProperty(name="Curve Correction", default=CORRECT_ITER, min=0, max=1000,
+                                          description="Iterations solving the fitted curve's control points "
+                                                      "against the contacts of every frame (0 = bake the "
+                                                      "plain fit)"),
         "weight_marker": FloatProperty(name="Markers", default=W["marker"], min=0.0, max=MAX_WEIGHT,
                                        description="lambda_m: squared marker distances (per cm^2)"),
         "weight_distance": FloatProperty(name="Contact Distance", default=W["distance"], min=0.0, max=MAX_WEIGHT,
@@ -91,6 +101,10 @@ def pipeline_props():
                                        description="lambda_cn: normal anti-alignment"),
         "weight_table": FloatProperty(name="Table", default=W["table"], min=0.0, max=MAX_WEIGHT,
                                       description="lambda_t: squared depth inside the table (per cm^2)"),
+        "weight_object": FloatProperty(name="Object", default=W["object"], min=0.0, max=MAX_WEIGHT,
+                                       description="lambda_o: squared depth of target vertices inside the object "
+                                                   "(per cm^2; not in the thesis, 0 = off: keeps the hand out of "
+                                                   "the object at the cost of contact distance)"),
         "weight_prior": FloatProperty(name="Prior", default=W["prior"], min=0.0, max=MAX_WEIGHT,
                                       description="lambda_j: the fingers' deviation from the frame's prior "
                                                   "(per rad^2)"),

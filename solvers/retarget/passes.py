@@ -115,7 +115,8 @@ def _start_pose(problem, seed, max_iter=12):
     return best
 
 
-PASS1 = {"max_iter": 12, "ftol": 1e-6, "max_pairs": 64}   # a seed only: fewer pairs, looser stop
+PASS1 = {"max_iter": 12, "ftol": 1e-6, "max_pairs": 64,   # a seed only: fewer pairs, looser stop,
+         "loss": "l2"}                                    # no L1 re-solve (the root of a seed)
 
 
 def pass1_root(problem, progress=None, stop=None, theta_start=None, restarts=True, **options):
@@ -123,7 +124,7 @@ def pass1_root(problem, progress=None, stop=None, theta_start=None, restarts=Tru
     DOFs at rest.  Frame 0 starts from ``theta_start`` (default the rig's
     rest pose; with ``restarts`` the best of 64 root orientations on the
     markers, see :func:`_start_pose`) with three times the iterations.
-    ``options`` override ``PASS1`` (max_iter, ftol, max_pairs) and go to
+    ``options`` override ``PASS1`` (max_iter, ftol, max_pairs, loss) and go to
     ``pose.solve_frame``."""
     options = {**PASS1, **options}
     max_iter = options.pop("max_iter")

@@ -8,7 +8,9 @@
    table, prior (``problem.RetargetProblem``);
 4. ``passes.pass1_root`` then ``passes.pass2`` (Eq. 6.8);
 5. ``refine.refine`` (finite acceleration);
-6. ``spline.fit`` (the bounded cubic B-spline per DOF).
+6. ``spline.fit`` (the bounded cubic B-spline per DOF), then
+   ``refine.correct`` (its control points solved for Eq. 6.3 over all
+   frames: the fitted curve brought back onto the contacts).
 
 :func:`run` chains them into a :class:`RetargetResult`, which saves to and
 loads from one ``.npz`` file (schema below) for ContactMPC and the CLI.
@@ -24,6 +26,8 @@ import numpy as np
 from ...contact_edit import args
 from ...contact_edit.errors import ContactEditError
 from .. import jsonable
+from .problem import CONTACT_LOSSES
+from .refine import CORRECT_ITER
 
 SCHEMA = 1
 
@@ -126,9 +130,11 @@ def transfer_contacts(atlas, source_contacts):
     return out
 
 
-def build_problem(seq, rig, transferred, markers, weights=None, table_vertices=None, length_unit=0.01):
+def build_problem(seq, rig, transferred, markers, weights=None, table_vertices=None, length_unit=0.01,
+                  contact_loss="l1"):
     """The Eq. 6.3 problem of every frame (``problem.RetargetProblem``),
-    with the source's object as the solid of the penetration term."""
+    with the source's object as the solid of the penetration term;
+    ``contact_loss`` 'l1' or 'l2' (``problem`` module docstring)."""
     from .problem import FrameContacts, RetargetProblem, ObjectMotion
     contacts = []
     for f in range(seq.n_frames):
@@ -145,6 +151,7 @@ def build_problem(seq, rig, transferred, markers, weights=None, table_vertices=N
                            marker_bary=markers.target_bary, marker_xyz=markers.source_world(seq),
                            marker_weights=markers.weights, contacts=contacts, table=table,
                            table_vertices=table_vertices, weights=weights, length_unit=length_unit,
+                           contact_loss=contact_loss,
                            solid=ObjectMotion(seq.object_vertices, seq.object_faces, seq.object_matrices))
 
 
@@ -162,6 +169,8 @@ class RetargetOptions:
     n_control: int = 80
     weights: dict = None
     length_unit: float = 0.01
+    contact_loss: str = "l1"             # 'l1' | 'l2' (problem module docstring)
+    correct: int = CORRECT_ITER          # LM iterations of refine.correct on the fitted curve (0: off)
 
     def check(self):
         args.choice("contact_mode", self.contact_mode, ("given", "distance"))
@@ -172,6 +181,8 @@ class RetargetOptions:
         args.positive("acc_threshold", self.acc_threshold)
         args.number("rounds", self.rounds, lo=0, hi=1000, integer=True)
         args.number("n_control", self.n_control, lo=4, hi=100000, integer=True)
+        args.choice("contact_loss", self.contact_loss, CONTACT_LOSSES)
+        args.number("correct", self.correct, lo=0, hi=1000, integer=True)
         return self
 
 
@@ -277,7 +288,8 @@ def run(seq, rig, atlas, markers, options=None, progress=None, stop=None, source
     T["contacts_s"] = time.perf_counter() - t0
     tr = transfer_contacts(atlas, source_contacts)
     T["transfer_s"] = tr.time
-    prob = build_problem(seq, rig, tr, markers, opt.weights, length_unit=opt.length_unit)
+    prob = build_problem(seq, rig, tr, markers, opt.weights, length_unit=opt.length_unit,
+                         contact_loss=opt.contact_loss)
     kinds = [d.kind for d in rig.dofs]
     res = RetargetResult([d.name for d in rig.dofs], kinds, seq.frames, seq.fps, contacts=tr)
     t = time.perf_counter()
@@ -297,6 +309,11 @@ def run(seq, rig, atlas, markers, options=None, progress=None, stop=None, source
     res.spline = spline_mod.fit(res.theta, n_control, *fit_bounds(rig), mask=~res.invalid,
                                 dof_names=res.dof_names)
     T["fit_s"] = time.perf_counter() - t
+    if opt.correct:
+        t = time.perf_counter()
+        res.spline = refine_mod.correct(prob, res.spline, *fit_bounds(rig), threshold=opt.acc_threshold,
+                                        iterations=opt.correct)
+        T["correct_s"] = time.perf_counter() - t
     T["total_s"] = time.perf_counter() - t0
     res.timings = T
     res.stats = {"source_contacts": source_contacts.stats, "transfer": tr.counts,

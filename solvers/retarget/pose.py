@@ -10,6 +10,9 @@ as squared residuals with their analytic Jacobian (from the rig's
 
 * markers  Gamma_M: sqrt(w) (p_i(theta) - x_i) / u, 3 rows per marker point;
 * contacts Gamma_C: sqrt(w) (p_c - q_c) / u (3 rows) and sqrt(w) (1 + n_h . n_o);
+  with the L1 contact loss (``problem.contact_loss``, the default) the
+  distance rows are reweighted (IRLS) so their squares sum to
+  sum w |p_c - q_c| / u, see :func:`solve_frame`;
 * table    Gamma_T: sqrt(w) max(0, -sdf(p_s)) / u over the sampled target
   vertices, with the box SDF gradient;
 * object   sqrt(w) max(0, n . (c - p_v)) / u over the target vertices found
@@ -47,6 +50,7 @@ from ...contact_edit import args
 from ...contact_edit.errors import ContactEditError
 from ..binding import Binding
 from ..live import LMStepper, subset
+from .problem import CONTACT_LOSSES as LOSSES
 
 MAX_PAIRS = 160                 # contacts solved per frame (representative subset)
 MAX_ITER = 40                   # LM iterations per frame
@@ -54,6 +58,9 @@ FTOL = 1e-8                     # relative decrease at which LM stops
 TABLE_ROUNDS = 3                # re-solves adding target vertices found below the table
 TABLE_MARGIN = 0.01             # sampled vertices nearer to the table than this (scene units) start in Gamma_T
 METHODS = ("LM", "authors")
+IRLS_ROUNDS = 1                 # L1: reweighted re-solves after the L2 solve (2: -0.04 mm for +40 % time)
+IRLS_ITER = 5                   # LM iterations per reweighted re-solve (warm; 10 gives the same to 0.001 mm)
+IRLS_EPS = 0.05                 # L1: distances below this (in length units: 0.5 mm) weigh as this
 
 
 @dataclass
@@ -80,7 +87,7 @@ class PoseObjective:
     theta0, free, lower, upper)."""
 
     def __init__(self, problem, f, theta0, prior, free=None, max_pairs=MAX_PAIRS, seed=0, table_rows=None,
-                 object_rows=None):
+                 object_rows=None, pair_scale=None):
         rig = self.rig = problem.rig
         self.problem = problem
         F = problem.n_frames
@@ -164,8 +171,9 @@ class PoseObjective:
         self.n_obj = fc.object_normals[keep]
         pw = fc.weights[keep] * factor
         self.pair_w = pw
-        self.s_dist = np.sqrt(w["distance"] * pw)
         self.s_norm = np.sqrt(w["normal"] * pw)
+        self.pairs = c
+        self.set_pair_scale(pair_scale)
         self.a_tangent = float(np.sqrt(w.get("tangent", 1.0)))
         self.scale = np.array([u if d.kind == "loc" else 1.0 for d in rig.dofs])
         self.prior_dofs = np.flatnonzero(problem.free_prior)
@@ -207,6 +215,26 @@ class PoseObjective:
             return d
         n = self.n_obj if d.ndim == 2 else self.n_obj[:, :, None]
         return a * d + (1.0 - a) * (d * n).sum(axis=1, keepdims=True) * n
+
+    def set_pair_scale(self, scale):
+        """Factors (c,) on the squared weights of the contact-distance rows
+        (the IRLS weights of the L1 loss; None: 1, the L2 loss)."""
+        w = self.problem.weights
+        sc = np.ones(self.pairs) if scale is None else args.array("pair_scale", scale, (self.pairs,))
+        self.pair_scale = scale
+        self.s_dist = np.sqrt(w["distance"] * self.pair_w * sc)
+
+    @property
+    def distance_rows(self):
+        """The slice of the contact-distance rows (3 per pair) in
+        :meth:`residuals` (after them: the normal rows and the prior)."""
+        c, p = self.pairs, len(self.prior_dofs)
+        return slice(-(4 * c + p), -(c + p)) if c else slice(0, 0)
+
+    def contact_distances(self, theta):
+        """(c,) distances |p_c - q_c| (scene units) of the solved pairs at theta."""
+        P = self.rig.skin(theta, self.bind)[0][self.sl["contact"]]
+        return np.linalg.norm(P - self.q, axis=1)
 
     def residuals(self, x):
         self.n_eval += 1
@@ -336,14 +364,27 @@ def contact_error(rig, contacts, theta, K=None):
     return {"mean": float(d.mean()), "max": float(d.max())}, float(-(U * contacts.object_normals).sum(axis=1).mean())
 
 
+def irls_scale(d, u):
+    """The IRLS factors (c,) on the contact-distance rows for the L1 loss:
+    ``u / max(d, IRLS_EPS u)`` with ``d`` (c,) the pairs' distances at the
+    last solve (scene units) and ``u`` the length unit, so a row's square
+    w |p - q|^2 / u^2 becomes w |p - q| / u (unsquared, in length units)."""
+    return u / np.maximum(np.asarray(d, float), IRLS_EPS * u)
+
+
 def solve_frame(problem, f, theta0, prior, free=None, method="LM", max_pairs=MAX_PAIRS, max_iter=MAX_ITER,
-                ftol=FTOL, lam=1e-3):
+                ftol=FTOL, lam=1e-3, loss=None, irls=None):
     """Solve Eq. 6.3 for frame ``f`` from ``theta0`` (D,) with the prior
     ``prior`` (D,) on the non-root DOFs; ``free``: DOF indices or a (D,)
     bool mask to solve (default: all DOFs but ``problem.locked``).
     ``method``: 'LM' (ours) or 'authors' (see the module docstring).
-    ``max_pairs``: contact subset size (None: all pairs).  Returns a
-    :class:`FrameResult`."""
+    ``max_pairs``: contact subset size (None: all pairs).  ``loss``: the
+    contact-distance loss, 'l2' or 'l1' (default ``problem.contact_loss``;
+    L1 by IRLS: the L2 solve, then ``irls`` (default ``IRLS_ROUNDS``)
+    warm re-solves with each pair's distance row weighted by
+    :func:`irls_scale` at the previous solution, none when every pair is
+    within ``IRLS_EPS`` already; the reported ``terms`` are of the last,
+    reweighted objective).  Returns a :class:`FrameResult`."""
     args.choice("method", method, METHODS)
     t0, c0 = time.perf_counter(), time.process_time()
     if not (len(problem.marker_faces) or problem.key_vectors is not None
@@ -362,22 +403,33 @@ def solve_frame(problem, f, theta0, prior, free=None, method="LM", max_pairs=MAX
         K = skin_matrices(problem.rig, theta)
     else:
         max_iter = args.number("max_iter", max_iter, lo=1, hi=10_000, integer=True)
-        rows, iterations, th0, orows = table_active(problem, theta0), 0, theta0, None
-        for _ in range(TABLE_ROUNDS):
-            obj = PoseObjective(problem, f, th0, prior, free, max_pairs=max_pairs, table_rows=rows,
-                                object_rows=orows)
-            lm = LMStepper(obj, obj.theta0[obj.free], lam=lam, max_iter=max_iter, ftol=ftol)
-            while lm.iterate() == "running":
-                pass
-            theta, status = lm.theta, lm.status
-            iterations += lm.iterations
-            K = skin_matrices(problem.rig, theta)
-            new = table_missed(problem, K, obj.table_rows)
-            onew = object_missed(problem, f, K, obj.object_rows[0])
-            if not len(new) and not len(onew[0]):
-                break
-            rows, th0 = np.concatenate([obj.table_rows, new]), theta
-            orows = tuple(np.concatenate([a, b]) for a, b in zip(obj.object_rows, onew))
+        loss = args.choice("loss", problem.contact_loss if loss is None else loss, LOSSES)
+        reweights = (IRLS_ROUNDS if irls is None else args.number("irls", irls, lo=0, hi=100, integer=True)) \
+            if loss == "l1" and problem.weights["distance"] > 0 else 0
+        rows, iterations, th0, orows, scale, x0 = table_active(problem, theta0), 0, theta0, None, None, None
+        for rw in range(reweights + 1):
+            for _ in range(TABLE_ROUNDS):
+                obj = PoseObjective(problem, f, th0, prior, free, max_pairs=max_pairs, table_rows=rows,
+                                    object_rows=orows, pair_scale=scale)
+                lm = LMStepper(obj, obj.theta0[obj.free] if x0 is None else x0[obj.free], lam=lam,
+                               max_iter=max_iter if rw == 0 else IRLS_ITER, ftol=ftol)
+                while lm.iterate() == "running":
+                    pass
+                theta, status, x0 = lm.theta, lm.status, None
+                iterations += lm.iterations
+                K = skin_matrices(problem.rig, theta)
+                new = table_missed(problem, K, obj.table_rows)
+                onew = object_missed(problem, f, K, obj.object_rows[0])
+                if not len(new) and not len(onew[0]):
+                    break
+                rows, th0 = np.concatenate([obj.table_rows, new]), theta
+                orows = tuple(np.concatenate([a, b]) for a, b in zip(obj.object_rows, onew))
+            d = obj.contact_distances(theta) if rw < reweights and obj.pairs else np.zeros(0)
+            if not (d > IRLS_EPS * problem.length_unit).any():
+                break                    # every pair within IRLS_EPS (or none): L1 and L2 agree
+            # reweight and re-solve from here (the periodic root window stays where it was)
+            rows, orows, x0 = obj.table_rows, obj.object_rows, theta
+            scale = irls_scale(d, problem.length_unit)
     elapsed, cpu = time.perf_counter() - t0, time.process_time() - c0
     dist, align = contact_error(problem.rig, obj.all_contacts, theta, K)
     return FrameResult(theta=theta, terms=obj.terms(theta, posed(K, obj.bind)), iterations=iterations,

@@ -38,6 +38,20 @@ grasp solver):
   Eq. 6.5; below 1 the transferred contact may slide along the object
   surface (the gap along n_o keeps its full weight).
 
+The contact-distance loss (``contact_loss``): 'l2' is Eq. 6.3-6.5 as
+written, sum w |p_c - q_c|^2 / u^2; 'l1' (the default) is sum w |p_c - q_c| / u,
+the unsquared distance the thesis authors' code minimises and the mean the
+contact metric (§6.3) reports, solved by iteratively reweighted least
+squares (``pose.solve_frame``).  L1 is the default by measurement: on the
+test data (48 frames, docs/retargeting.md) it lowers the contact distance
+of the per-frame solves (variant, automatic scales: 2.67 -> 2.36 mm; robot:
+8.45 -> 8.14 mm) AND the hand-object intersection (0.36 -> 0.32 %, 1.16 ->
+0.87 % of the hand's volume), where a larger L2 weight buys the same
+distance with more intersection (distance weight 4: 2.41 mm, 0.59 %): the
+squared loss lets the few far pairs (a transferred contact the target
+cannot reach) drag the hand into the object; the unsquared one weighs
+them less.
+
 The thesis authors use weights 1 and prior 50 on *unsquared* distances (cm)
 and an L1 prior (in their published code); our defaults are chosen for the squared
 form: markers 1, contacts 1, normals 1 (as theirs: with hundreds of pairs
@@ -59,6 +73,7 @@ from ...contact_edit.errors import ContactEditError
 
 DEFAULT_WEIGHTS = {"marker": 1.0, "distance": 1.0, "normal": 1.0, "table": 1000.0, "prior": 0.01,
                    "vector": 1.0, "tangent": 1.0, "object": 0.0}
+CONTACT_LOSSES = ("l1", "l2")  # the contact-distance loss (see the module docstring)
 TABLE_SAMPLES = 256            # target vertices sampled for Gamma_T when none are given
 
 
@@ -271,7 +286,8 @@ class RetargetProblem:
     """Everything the per-frame pose solve needs, for all F frames (see the
     module docstring for the units and weights).  ``locked``: DOF indices
     kept at the seed in pass 2 (the baselines lock the given root);
-    ``solid``: the object for the penetration term (None: no such term)."""
+    ``solid``: the object for the penetration term (None: no such term);
+    ``contact_loss``: 'l1' or 'l2' (see the module docstring)."""
     rig: object
     fps: float
     marker_faces: np.ndarray
@@ -287,6 +303,7 @@ class RetargetProblem:
     key_vectors: KeyVectors = None
     locked: np.ndarray = None
     solid: ObjectMotion = None
+    contact_loss: str = "l1"
     _cache: dict = field(default=None, repr=False, compare=False)
 
     def __post_init__(self):
@@ -296,6 +313,7 @@ class RetargetProblem:
             raise ContactEditError(f"The target must be a solvers rig (Rig, RigidPartsRig, UnitRig), got "
                                    f"{type(rig).__name__}")
         self.fps = args.positive("fps", self.fps, hi=100_000)
+        self.contact_loss = args.choice("contact_loss", self.contact_loss, CONTACT_LOSSES)
         self.length_unit = args.positive("length_unit", self.length_unit)
         nf = len(rig.faces) if getattr(rig, "faces", None) is not None else 0
         f = np.asarray(self.marker_faces)

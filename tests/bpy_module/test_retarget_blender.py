@@ -20,6 +20,7 @@ from contact_edit_ext.operators.retarget import annotations as ann  # noqa: E402
 from contact_edit_ext.operators.retarget import state  # noqa: E402
 from contact_edit_ext.operators.retarget.annotate_ops import pair_by_name  # noqa: E402
 from contact_edit_ext.solvers.retarget import refine  # noqa: E402
+from contact_edit_ext.solvers.retarget.problem import DEFAULT_WEIGHTS  # noqa: E402
 
 N_FRAMES, N_CONTROL = 48, 18
 
@@ -106,11 +107,14 @@ def test_steps_one_by_one_report_save_and_refuse(scene, tmp_path):
     reports = {}
     for step in ("extract_contacts", "transfer", "solve", "refine", "fit", "bake", "metrics"):
         path = tmp_path / f"{step}.json"
-        assert getattr(ops, f"retarget_{step}")(n_control=8, rounds=3, measure_every=10,
+        assert getattr(ops, f"retarget_{step}")(n_control=8, rounds=3, measure_every=10, weight_prior=0.25,
                                                  report_path=str(path)) == {"FINISHED"}
         reports[step] = json.loads(path.read_text())
     assert reports["extract_contacts"]["frames"] == [18, 33]
     assert reports["solve"]["solve"]["frames"] == 16
+    w = reports["solve"]["solve"]["weights"]                  # the options the solve ran with
+    assert w["prior"] == 0.25 and w["table"] == DEFAULT_WEIGHTS["table"] and w["object"] == 0.0
+    assert "weight_object" in ops.retarget_run.get_rna_type().properties       # the object term, off by default
     assert reports["bake"]["bake"]["keys"] > 0 and arm.animation_data.action is not None
     from contact_edit_ext.solvers.retarget.pipeline import RetargetResult
     back = RetargetResult.load(tmp_path / "result.npz")

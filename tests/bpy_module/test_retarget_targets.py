@@ -97,6 +97,9 @@ def _check_ours(rep, sess, limits):
     assert t["empty chart"] > 0 and t["per_chart"]["little axis"]["kept"] == 0
     # the baked action reproduces the spline (keys at the knots)
     assert rep["bake"]["keys"] > 0
+    # the fitted curve was corrected onto the contacts (refine.correct), its objective decreasing
+    c = rep["fit"]["correction"]
+    assert c["loss"] == "l1" and 1 <= c["iterations"] <= 5 and c["objective"][-1] < c["objective"][0]
 
 
 def _baselines(sess, rep):
@@ -127,12 +130,14 @@ def test_variant_through_retarget_run_and_the_baselines(scene, tmp_path):
     for f in ("thumb", "index", "middle", "ring"):        # fingers 1.2x longer, thicker: isometric
         assert per[f"{f} axis"]["axis_scale"] == pytest.approx(1 / 1.2, abs=0.01)
         assert per[f"{f} axis"]["radial_scale"] == 1.0
-    # measured 3.15 mm (4.87 with lambda = 1), alignment 0.86, hand-object 0.43 % mean
-    _check_ours(rep, sess, {"contact": 0.0036, "alignment": 0.84, "object": 0.8})
+    # the baked (corrected) curve of retarget_run, L1 contacts: measured 2.41 mm (2.84 uncorrected, 3.15 with
+    # the L2 loss), alignment 0.86, hand-object 0.36 % mean
+    _check_ours(rep, sess, {"contact": 0.0027, "alignment": 0.84, "object": 0.55})
     b = _baselines(sess, rep)
     ours = b["ours"]["contact"]["mean"]
+    print("ratios", {k: b[k]["contact"]["mean"] / ours for k in ("fingertip", "dexpilot")})
     for name in ("fingertip", "dexpilot"):
-        assert b[name]["contact"]["mean"] > 4.0 * ours, name     # measured 5.4x, 5.0x (the issue asks 3x)
+        assert b[name]["contact"]["mean"] > 5.0 * ours, name     # measured 7.1x, 5.8x (the issue asks 3x)
     _tangent_check(sess)
 
 
@@ -159,9 +164,10 @@ def _tangent_check(sess):
 def test_robot_through_retarget_run(scene, tmp_path):
     rep, sess = _retarget(scene, "robot", tmp_path)
     assert sess.rig.n_dofs == 22 and rep["solve"]["dofs"] == 22             # 16 joints + the 6-DOF palm
-    # lambda = 1 (automatic scales: 7.3 mm but 4.9 % hand-object, docs/retargeting.md); measured 9.25 mm,
-    # alignment 0.70, hand-object 1.32 % mean
-    _check_ours(rep, sess, {"contact": 0.0102, "alignment": 0.65, "object": 1.6})
+    # lambda = 1 (automatic scales: 7.3 mm but 7.4 % hand-object, docs/retargeting.md); the baked (corrected)
+    # curve: measured 8.18 mm (8.89 uncorrected, 9.25 with the L2 loss), alignment 0.72, hand-object 0.71 % mean
+    # (1.01 uncorrected, 1.32 L2; the issue asks <= 1 %)
+    _check_ours(rep, sess, {"contact": 0.0090, "alignment": 0.65, "object": 1.0})
 
 
 def test_auto_scales_are_one_on_the_generating_hand(scene):

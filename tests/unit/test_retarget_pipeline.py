@@ -114,7 +114,8 @@ def test_identity_retarget_recovers_the_motion(motion, tmp_path):
     err = np.abs(res.theta_pass2 - truth)[contact][:, 6:]
     assert err.max() < 0.02, err.max()
     fitted = res.spline.evaluate(np.arange(F))
-    assert np.abs(fitted - truth)[contact][:, 6:].max() < 0.02
+    assert np.abs(fitted - truth)[contact][:, 6:].max() < 0.02       # after the contact-space correction
+    assert res.spline.info["correction"]["iterations"] >= 1 and "correct_s" in res.timings
     assert res.stats["transfer"]["kept"] == sc.stats["pairs"]        # identity: nothing dropped
     path = tmp_path / "r.npz"
     res.save(path)
@@ -131,6 +132,10 @@ def test_markers_and_options_refuse_bad_input():
         pipeline.Markers.joined([])
     with pytest.raises(ContactEditError, match="contact_mode"):
         pipeline.RetargetOptions(contact_mode="psychic").check()
+    with pytest.raises(ContactEditError, match="contact_loss must be one of"):
+        pipeline.RetargetOptions(contact_loss="huber").check()
+    with pytest.raises(ContactEditError, match="correct"):
+        pipeline.RetargetOptions(correct=-1).check()
 
 
 def test_vertex_points_place_vertices_exactly():

@@ -357,3 +357,73 @@ def test_frames_without_markers_or_contacts_keep_their_seed(identity):
     r = pose.solve_frame(p, 0, roots[0], roots[0])
     assert r.status == "nothing to solve" and np.array_equal(r.theta, roots[0])
     assert pose.solve_frame(p, 1, roots[1], roots[1]).contact_distance["mean"] < 1e-3
+
+
+@pytest.fixture(scope="module")
+def longer(hand):
+    """The source grasp on a target with 1.2x longer fingers, markers at
+    full weight: the contacts cannot all be met (the markers disagree)."""
+    target = toy_hand(finger_scale=1.2)
+    prob, _, _ = _motion(hand, grasp_thetas(hand, 12, seed=2), target, segments=(2, 3))
+    return prob, passes.pass1_root(prob)
+
+
+def test_l1_contact_loss_lowers_the_mean_distance(longer):
+    """The L1 loss (IRLS, the default) minimises the sum of the distances,
+    so the mean distance the metric reports is lower than with the
+    thesis' L2 (measured on this toy: 1.6 vs 1.9 mm, about -15 %); the
+    reweighting keeps the L2 solve's root window and bounds."""
+    prob, roots = longer
+    assert prob.contact_loss == "l1"
+    mean = {}
+    for loss in ("l2", "l1"):
+        r = [pose.solve_frame(prob, f, roots[f], roots[f], loss=loss) for f in (3, 6, 9)]
+        mean[loss] = np.mean([x.contact_distance["mean"] for x in r])
+        for x in r:
+            assert (x.theta >= prob.rig.lower - 1e-12).all() and (x.theta <= prob.rig.upper + 1e-12).all()
+    print({k: round(v * 1e3, 3) for k, v in mean.items()})
+    assert mean["l1"] < 0.93 * mean["l2"], mean
+    u = prob.length_unit
+    assert pose.irls_scale(np.array([0.02, 0.001, 0.0]), u) == pytest.approx([0.5, 10.0, 1 / pose.IRLS_EPS])
+    assert pose.solve_frame(prob, 6, roots[6], roots[6], loss="l1", irls=0).theta == pytest.approx(
+        pose.solve_frame(prob, 6, roots[6], roots[6], loss="l2").theta)
+    with pytest.raises(ContactEditError, match="contact_loss must be one of"):
+        prob.variant(contact_loss="huber")
+    with pytest.raises(ContactEditError, match="loss must be one of"):
+        pose.solve_frame(prob, 6, roots[6], roots[6], loss="L1")
+
+
+def test_correct_brings_the_fitted_curve_onto_the_contacts(longer):
+    """``refine.correct``: the control points of the fitted curve solved for
+    Eq. 6.3 over all frames: the curve closes much of the contact distance
+    that the fit (4 control points for 12 frames) adds to the per-frame
+    solves (measured 2.10 -> 2.57 -> 2.37 mm), stays inside the bounds and
+    under the acceleration threshold (also one the plain fit just meets)."""
+    from contact_edit_ext.solvers.retarget import refine, spline
+    prob, roots = longer
+    th = passes.pass2(prob, roots)
+    rig = prob.rig
+    lo, hi = rig.lower.copy(), rig.upper.copy()
+    lo[3:6], hi[3:6] = -np.inf, np.inf                       # the free root rotation (pipeline.fit_bounds)
+    fit = spline.fit(th, 4, lo, hi)
+    F = prob.n_frames
+
+    def dist(curve):
+        t = curve.evaluate(np.arange(F))
+        return np.mean([pose.contact_error(rig, c, x)[0]["mean"] for c, x in zip(prob.contacts, t)])
+    kinds = [d.kind for d in rig.dofs]
+    acc0 = refine.acceleration(fit.evaluate(np.arange(F)), prob.fps, kinds).max()
+    for threshold in (1e5, acc0):
+        cor = refine.correct(prob, fit, lo, hi, threshold=threshold, iterations=10)
+        t = cor.evaluate(np.arange(F))
+        acc = refine.acceleration(t, prob.fps, kinds).max()
+        print(threshold, round(dist(fit) * 1e3, 3), round(dist(cor) * 1e3, 3), acc0, acc, cor.info["correction"])
+        gap = dist(fit) - np.mean([pose.contact_error(rig, c, x)[0]["mean"] for c, x in zip(prob.contacts, th)])
+        assert gap > 3e-4 and dist(cor) < dist(fit) - 0.3 * gap
+        assert (cor.control >= lo - 1e-12).all() and (cor.control <= hi + 1e-12).all()
+        obj = cor.info["correction"]["objective"]
+        assert obj[-1] < obj[0] and cor.info["correction"]["iterations"] >= 2
+        if threshold < 1e5:
+            assert acc <= threshold * 1.001
+    with pytest.raises(ContactEditError, match="DOFs over"):
+        refine.correct(prob, spline.fit(th[:, :6], 4), lo, hi)
