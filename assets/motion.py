@@ -341,7 +341,8 @@ class PushOut:
     finger_change: float
 
 
-def push_out(rig, theta, solid, clearance=0.0, margin=2e-4, step=0.002, iterations=200, damping=0.05):
+def push_out(rig, theta, solid, clearance=0.0, margin=2e-4, step=0.002, iterations=200, damping=0.05, moving=None,
+             start=None):
     """The pose ``theta`` pushed out of ``solid`` until every skin vertex is
     at least ``clearance`` m outside it (0: touching, the deepest point at
     most 0 m in).  The idea of the hold test's opening
@@ -353,16 +354,22 @@ def push_out(rig, theta, solid, clearance=0.0, margin=2e-4, step=0.002, iteratio
     joint bounds hold, so a finger at its bound leaves the way out to the
     others and to the root).  As in the hold test the root only backs off
     (translates): a turned wrist would swing the far side of the hand into
-    the table.  A :class:`PushOut`."""
+    the table.  ``moving`` (D,) bool: the DOFs that may move (default all
+    but the root's rotation); ``start`` (D,): the pose the iterations start
+    from (default ``theta``; the result's offset and finger change are
+    measured from ``theta``).  A :class:`PushOut`."""
     from contact_edit_ext.solvers.sim.hold import bounded_step
     roots = root_dofs(rig)
     fingers = np.setdiff1d(np.arange(rig.n_dofs), roots)
     scale = np.array([100.0 if d.kind == "loc" else 1.0 for d in rig.dofs])     # per cm / per rad
     th0 = rig.check_theta(np.asarray(theta, float)).copy()
-    th = th0.copy()
+    th = th0.copy() if start is None else rig.check_theta(np.asarray(start, float)).copy()
     lo, hi = np.asarray(rig.lower, float), np.asarray(rig.upper, float)
-    turn = np.ones(rig.n_dofs, bool)               # the DOFs that move: all but the root's rotation
-    turn[[k for k in roots if rig.dofs[k].kind == "rot"]] = False
+    if moving is None:
+        turn = np.ones(rig.n_dofs, bool)           # the DOFs that move: all but the root's rotation
+        turn[[k for k in roots if rig.dofs[k].kind == "rot"]] = False
+    else:
+        turn = np.asarray(moving, bool)
     worst = np.inf
     for it in range(iterations):
         P = rig.skin(th)[0]
@@ -378,6 +385,6 @@ def push_out(rig, theta, solid, clearance=0.0, margin=2e-4, step=0.002, iteratio
         b = np.clip(d[bad] + margin, 0.0, step)
         lower = np.where(turn, np.minimum(lo - th, 0.0), 0.0)
         upper = np.where(turn, np.maximum(hi - th, 0.0), 0.0)
-        th = th + bounded_step(A, b, lower, upper, damping * step * scale)
+        th = th + bounded_step(A, b, lower, upper, damping * step * np.where(turn, scale, 1.0))
     raise ContactEditError(f"The hand could not be moved out of the object in {iterations} steps "
                            f"(still {worst * 1e3:.2f} mm in)")

@@ -32,7 +32,18 @@ damping); the hand bodies are gravity-compensated (the arm's job).  The
 16 finger joints get position actuators kp 2 N m/rad (the Menagerie's
 own kp 1 actuators are replaced).
 
-**Demonstration** (scripted, not retargeted: see docs/contact_mpc.md):
+**Demonstration** (default, :func:`doorknob_task`): a default-hand
+approach-grasp-twist-pull retargeted onto the Allegro with our pipeline
+(``assets/mpc_doorknob.py``, made by ``scripts/make_mpc_demos.py --task
+doorknob``, committed as ``assets/mpc_demos/doorknob.npz``): the actuator
+targets per frame (the wrist from the retargeted palm pose), fitted with
+the retargeting spline on the retarget's control count (28); expected
+contacts from the retarget's per-frame transferred contacts (at most 32
+pairs, hand point on its Allegro body, object point in the knob frame).
+:func:`demo_stats` measures it (pair distances, penetration).
+
+**Scripted demonstration** (``doorknob_task(demo='scripted')``, kept for
+its tests and the earlier studies, see docs/contact_mpc.md):
 a wrist + finger trajectory keyed at 30 fps for approach (hand open, 8 cm
 back), grasp (fingers curl around the rim), twist (knob to 60 deg), pull
 (door to 35 deg along the knob's arc) and hold, fitted with the
@@ -43,10 +54,10 @@ door angle, twist = knob angle), so the demonstrated object trajectory
 points (hand point on a hand collision geom, object point on the knob),
 found at the grasp pose as the closest points between each finger geom
 and the knob rim within 1.5 cm (``mj_geomDistance``), active on the
-frames between the grasp and the release.
+frames between the grasp and the release.  Both share the timing
+``PHASES`` and the object trajectory (door, knob) of :func:`demonstration`.
 """
 import pathlib
-from dataclasses import dataclass
 
 import mujoco
 import numpy as np
@@ -281,34 +292,56 @@ def _set_pose(model, data, theta, obj):
     mujoco.mj_forward(model, data)
 
 
-def doorknob_task(squeeze=0.0):
-    """The doorknob :class:`~solvers.sim.mpc.MPCTask` (see the module doc):
-    the fingers close to :func:`touch_closing` times ``1 + squeeze``
-    (0: they touch the knob and do not squeeze, as a kinematic retarget)."""
-    from ..solvers.retarget.spline import fit
-    from ..solvers.sim.mpc.task import MPCTask
+def doorknob_task(squeeze=0.0, demo="retargeted", path=None):
+    """The doorknob :class:`~solvers.sim.mpc.MPCTask` (see the module doc).
+    ``demo='retargeted'`` (default): from the committed retargeted
+    demonstration (``assets/mpc_demos/doorknob.npz``, or ``path``;
+    ``assets/mpc_doorknob.py``).  ``demo='scripted'``: the scripted one,
+    the fingers closed to :func:`touch_closing` times ``1 + squeeze`` (0:
+    they touch the knob and do not squeeze, as a kinematic retarget)."""
+    from ..contact_edit.errors import ContactEditError
+    if demo == "retargeted":
+        if squeeze:
+            raise ContactEditError("squeeze applies to the scripted doorknob demonstration only")
+        from .mpc_doorknob import DEMO, load_demo
+        arrays, meta = load_demo(path or DEMO)
+        spec = build_spec()
+        pairs = list(zip(arrays["pair_body"], arrays["pair_hand"], arrays["pair_object"]))
+        return _task(spec, pairs, arrays["theta"], arrays["object"], arrays["expected"],
+                     int(meta["n_control"]), float(meta["fps"]))
+    if demo != "scripted":
+        raise ContactEditError(f"Unknown doorknob demonstration {demo!r}: 'retargeted' or 'scripted'")
     spec = build_spec()
     model = spec.compile()
     closing = np.minimum(touch_closing(model) * (1.0 + squeeze), 1.0)
     theta, obj = demonstration(closing=closing)
     grasp_frame = int(round(PHASES["grasp"][1] * FPS))
-    pairs = _closest_pairs(model, theta[grasp_frame])
-    for p, (g, ph, po) in enumerate(pairs):
-        body = spec.body(model.body(model.geom_bodyid[g]).name)
-        body.add_site(name=f"c{p}_hand", pos=ph.tolist(), size=[0.003, 0, 0], group=4)
-        spec.body("knob").add_site(name=f"c{p}_object", pos=po.tolist(), size=[0.003, 0, 0], group=4)
+    pairs = [(model.body(model.geom_bodyid[g]).name, ph, po) for g, ph, po in _closest_pairs(model, theta[grasp_frame])]
+    t = np.arange(len(theta)) / FPS
+    active = (t >= PHASES["grasp"][1]) & (t <= PHASES["end"])
+    return _task(spec, pairs, theta, obj, np.repeat(active[:, None], len(pairs), axis=1), N_CONTROL, FPS)
+
+
+def _task(spec, pairs, theta, obj, expected, n_control, fps):
+    """The MPCTask on the doorknob ``spec``: ``pairs`` [(hand body name,
+    hand point in its frame, object point in the knob frame)], actuator
+    targets ``theta`` (F, nu) fitted with ``n_control`` control points,
+    (door, knob) ``obj`` (F, 2), ``expected`` (F, P), at ``fps``."""
+    from ..solvers.retarget.spline import fit
+    from ..solvers.sim.mpc.task import MPCTask
+    for p, (body, ph, po) in enumerate(pairs):
+        spec.body(str(body)).add_site(name=f"c{p}_hand", pos=np.asarray(ph, float).tolist(), size=[0.003, 0, 0],
+                                      group=4)
+        spec.body("knob").add_site(name=f"c{p}_object", pos=np.asarray(po, float).tolist(), size=[0.003, 0, 0],
+                                   group=4)
     for p in range(len(pairs)):
         for side in ("hand", "object"):
             spec.add_sensor(name=f"c{p}_{side}", type=mujoco.mjtSensor.mjSENS_FRAMEPOS,
                             objtype=mujoco.mjtObj.mjOBJ_SITE, objname=f"c{p}_{side}")
     model = spec.compile()
     lo, hi = model.actuator_ctrlrange.T
-    spline = fit(theta, n_control=N_CONTROL, lower=lo, upper=hi,
+    spline = fit(theta, n_control=n_control, lower=lo, upper=hi,
                  dof_names=[model.actuator(i).name for i in range(model.nu)])
-    F = len(theta)
-    t = np.arange(F) / FPS
-    active = (t >= PHASES["grasp"][1]) & (t <= PHASES["end"])
-    expected = np.repeat(active[:, None], len(pairs), axis=1)
     adr = model.sensor_adr
     hand_geoms = np.array([g for g in range(model.ngeom)
                            if model.body(model.geom_bodyid[g]).name.startswith(HAND_PREFIX)
@@ -327,7 +360,34 @@ def doorknob_task(squeeze=0.0):
                 "completed": bool(np.abs(knob).max() >= latch and door.max() >= COMPLETE_DOOR)}
 
     return MPCTask(name="doorknob", model=model, qpos0=data.qpos.copy(), spline=spline,
-                   root=np.arange(6), fps=FPS, object_qpos=np.array([door_adr, knob_adr]), object_demo=obj,
+                   root=np.arange(6), fps=fps, object_qpos=np.array([door_adr, knob_adr]),
+                   object_demo=np.asarray(obj, float),
                    hand_sensor=adr[0::2].astype(np.int64), object_sensor=adr[1::2].astype(np.int64),
-                   expected=expected, hand_geoms=hand_geoms, object_geoms=object_geoms, hand_dofs=hand_dofs,
-                   completion=completion)
+                   expected=np.asarray(expected, bool), hand_geoms=hand_geoms, object_geoms=object_geoms,
+                   hand_dofs=hand_dofs, completion=completion)
+
+
+def demo_stats(task):
+    """Measured on a doorknob task at its demonstrated frames: the expected
+    pairs' site distances (m, mean / max over the expected (frame, pair)),
+    the deepest hand-knob penetration (m, > 0 = in; ``mj_geomDistance``
+    between the hand's collision geoms and the rim and stem) over the
+    frames with expected contacts, the frame of it, and its median over
+    those frames."""
+    import copy
+    m = copy.copy(task.model)
+    d = mujoco.MjData(m)
+    theta = task.spline.evaluate(np.arange(task.n_frames, dtype=float))
+    knob = [m.geom("knob_rim").id, m.geom("knob_stem").id]
+    fromto, xyz = np.zeros(6), np.arange(3)
+    dist, deep = [], np.zeros(task.n_frames)
+    for f in np.flatnonzero(task.expected.any(axis=1)):
+        _set_pose(m, d, theta[f], task.object_demo[f])
+        gap = d.sensordata[task.hand_sensor[:, None] + xyz] - d.sensordata[task.object_sensor[:, None] + xyz]
+        dist.append(np.linalg.norm(gap, axis=1)[task.expected[f]])
+        deep[f] = -min(mujoco.mj_geomDistance(m, d, int(g), k, 0.05, fromto) for g in task.hand_geoms for k in knob)
+    dist = np.concatenate(dist)
+    held = deep[task.expected.any(axis=1)]
+    return {"pair_distance_mean_m": float(dist.mean()), "pair_distance_max_m": float(dist.max()),
+            "penetration_max_m": float(max(deep.max(), 0.0)), "penetration_frame": int(np.argmax(deep)),
+            "penetration_median_m": float(max(np.median(held), 0.0))}

@@ -13,13 +13,15 @@ Bench (default):
   the budget settings over the first ``--seconds`` of simulated time.
 Prints a Markdown table; ``--write docs/benchmarks.md`` puts it there.
 
-Study (``--study``): the doorknob task x {ours, no contact term, joint-space
-sampling} x ``--seeds`` at the budget settings (same samples, horizon and
-replanning interval for every variant; no per-variant tuning), plus the
-open-loop replay of the demonstration as a reference; writes the TTF /
-completion table into ``docs/contact_mpc.md`` (``--write``), the box plot
-``docs/images/contact_mpc_ttf.png`` and the raw numbers to
-``out/contact_mpc_study.json``.  ``--thesis`` uses the thesis settings
+Study (``--study``): the doorknob task (its retargeted demonstration) x
+{ours, no contact term, joint-space sampling} (``--variants``: a subset) x
+``--seeds`` at the budget settings (same samples, horizon and replanning
+interval for every variant; no per-variant tuning), plus the open-loop
+replay of the demonstration as a reference; writes the TTF / completion
+table into ``docs/contact_mpc.md`` (``--write``, block
+``contact_mpc_study_doorknob_retargeted``), the box plot
+``docs/images/contact_mpc_doorknob_retargeted_ttf.png`` and the raw numbers
+to ``out/contact_mpc_study_doorknob_retargeted.json``.  ``--thesis`` uses the thesis settings
 (§7.3) instead and prints the estimated cost first; ``--seeds 50 --thesis``
 is the thesis protocol.
 
@@ -99,7 +101,7 @@ def _pour_cols(rs):
 # task -> (builder, title, per-run line, table header columns, table columns, default block / file suffix)
 TASKS = {
     "doorknob": (lambda mpc_tasks: mpc_tasks.doorknob_task(), "Doorknob", _doorknob_line,
-                 "door max (deg, median) | knob max (deg, median)", _doorknob_cols, ""),
+                 "door max (deg, median) | knob max (deg, median)", _doorknob_cols, "_doorknob_retargeted"),
     "handoff": (lambda mpc_tasks: _handoff(), "Hand-off", _free_line,
                 "dropped | end error (cm, median) | lift max (cm, median)", _free_cols, "_handoff"),
     "pour": (lambda mpc_tasks: _pour(), "Pour", _pour_line,
@@ -212,7 +214,7 @@ def _variant(mpc, base, name):
     return base.replace(space="joint")
 
 
-def study(seeds, thesis, out_json, png, overrides=None, task_name="doorknob"):
+def study(seeds, thesis, out_json, png, overrides=None, task_name="doorknob", variants=VARIANTS):
     mpc_tasks, mpc = setup()
     build, title, line, _, _, _ = TASKS[task_name]
     task = build(mpc_tasks)
@@ -224,41 +226,45 @@ def study(seeds, thesis, out_json, png, overrides=None, task_name="doorknob"):
         p = planner.plan(st, t, mpc.pca_curves(task.spline, task.root), base.replace(samples=8, horizon=0.2),
                          np.random.default_rng(0))
     step = p.wall / p.steps * base.threads
-    est = base.estimate(sim_seconds, step) * len(VARIANTS) * seeds
-    print(f"estimated planning cost: {est / 60:.1f} min for {len(VARIANTS)} variants x {seeds} seeds "
+    est = base.estimate(sim_seconds, step) * len(variants) * seeds
+    print(f"estimated planning cost: {est / 60:.1f} min for {len(variants)} variants x {seeds} seeds "
           f"({sim_seconds:.1f} s simulated each, {step * 1e6:.0f} us per planning step)", flush=True)
     runs = []
     ref = mpc.track(task, base.replace(samples=2, sigma2=0.0, horizon=base.plan_timestep))
     runs.append({"variant": "open loop (reference)", "seed": 0, "ttf": ref.ttf.percent, **ref.completion,
                  "wall": ref.wall})
-    for name in VARIANTS:
+    for name in variants:
         for seed in range(seeds):
             r = mpc.track(task, _variant(mpc, base, name).replace(seed=seed))
             runs.append({"variant": name, "seed": seed, "ttf": r.ttf.percent, "failed": r.ttf.failed,
                          "fail_time": r.ttf.fail_time, **r.completion, "wall": r.wall,
                          "improved": float((r.best > 0).mean()), "rtf": r.realtime_factor})
+            pathlib.Path(out_json).parent.mkdir(parents=True, exist_ok=True)
+            pathlib.Path(out_json).write_text(json.dumps({"runs": runs}, indent=1, default=float))   # so far
             print(f"{name:16s} seed {seed}: TTF {r.ttf.percent:5.1f} %  completed {r.completion['completed']}  "
                   f"{line(r.completion)}  "
                   f"wall {r.wall:5.1f} s", flush=True)
     pathlib.Path(out_json).parent.mkdir(parents=True, exist_ok=True)
     settings = {k: (v if not hasattr(v, "__dataclass_fields__") else vars(v)) for k, v in vars(base).items()}
     pathlib.Path(out_json).write_text(json.dumps({"settings": settings, "runs": runs}, indent=1, default=float))
-    _plot(runs, png, base, seeds, title)
-    return _table(runs, base, seeds, sim_seconds, task_name)
+    _plot(runs, png, base, seeds, title, variants)
+    return _table(runs, base, seeds, sim_seconds, task_name, variants)
 
 
-def _plot(runs, png, base, seeds, title="Doorknob"):
+def _plot(runs, png, base, seeds, title="Doorknob", variants=VARIANTS):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    data = [[r["ttf"] for r in runs if r["variant"] == v] for v in VARIANTS]
+    data = [[r["ttf"] for r in runs if r["variant"] == v] for v in variants]
     fig, ax = plt.subplots(figsize=(5.5, 3.6), dpi=110)
     box = ax.boxplot(data, patch_artist=True, widths=0.5)
-    for patch, c in zip(box["boxes"], ("#5aa05a", "#5a7fc0", "#c05a5a")):
+    colours = dict(zip(VARIANTS, ("#5aa05a", "#5a7fc0", "#c05a5a")))
+    for patch, v in zip(box["boxes"], variants):
+        c = colours[v]
         patch.set_facecolor(c)
     for i, d in enumerate(data):
         ax.plot(np.full(len(d), i + 1) + np.linspace(-0.08, 0.08, len(d)), d, "k.", ms=4)
-    ax.set_xticks([1, 2, 3], ["ours", "no contact term", "joint space"])
+    ax.set_xticks(np.arange(1, len(variants) + 1), list(variants))
     ax.set_ylabel("time to failure (% of contact span)")
     ax.set_ylim(-5, 105)
     ax.set_title(f"{title}, {seeds} seeds, {base.samples} samples, {base.horizon:g} s horizon, "
@@ -268,7 +274,7 @@ def _plot(runs, png, base, seeds, title="Doorknob"):
     fig.savefig(png)
 
 
-def _table(runs, base, seeds, sim_seconds, task_name="doorknob"):
+def _table(runs, base, seeds, sim_seconds, task_name="doorknob", variants=VARIANTS):
     _, _, _, header, cols, _ = TASKS[task_name]
     lines = [f"Settings: {base.samples} samples, {base.horizon:g} s horizon, simulation timestep "
              f"{base.sim_timestep * 1000:g} ms, planning timestep {base.plan_timestep * 1000:g} ms, replanning every "
@@ -278,7 +284,7 @@ def _table(runs, base, seeds, sim_seconds, task_name="doorknob"):
              f"λ_v = {base.weights.velocity:g}, {base.threads} threads; seeds 0..{seeds - 1}.", "",
              f"| variant | runs | TTF median (%) | TTF min-max (%) | completed | {header} | wall per run (s) |",
              "|---|---|---|---|---|" + "---|" * (header.count("|") + 1) + "---|"]
-    for v in ("open loop (reference)",) + VARIANTS:
+    for v in ("open loop (reference)",) + tuple(variants):
         rs = [r for r in runs if r["variant"] == v]
         ttf = np.array([r["ttf"] for r in rs])
         done = sum(r["completed"] for r in rs)
@@ -301,6 +307,8 @@ def main(argv=None):
     ap.add_argument("--horizon", type=float, help="study: override the horizon (s)")
     ap.add_argument("--replan-ms", type=float, help="study: override the replanning interval (ms)")
     ap.add_argument("--name", help="study: the Markdown block's name (default contact_mpc_study[_thesis])")
+    ap.add_argument("--variants", nargs="+", choices=VARIANTS, default=list(VARIANTS), metavar="VARIANT",
+                    help="study: the variants to run (default all: %(choices)s)")
     ap.add_argument("--task", choices=sorted(TASKS), default="doorknob",
                     help="study: the task (default doorknob; handoff: assets/mpc_demos/handoff.npz)")
     ap.add_argument("--json", default=None, help="study: raw numbers (default out/contact_mpc_study<_task>.json)")
@@ -313,7 +321,7 @@ def main(argv=None):
     if a.study:
         over = {k: v for k, v in (("samples", a.samples), ("horizon", a.horizon), ("replan_ms", a.replan_ms))
                 if v is not None}
-        body = study(a.seeds, a.thesis, a.json, a.png, over, a.task)
+        body = study(a.seeds, a.thesis, a.json, a.png, over, a.task, tuple(a.variants))
         name = a.name or ("contact_mpc_study_thesis" if a.thesis else "contact_mpc_study") + suffix
     else:
         body = bench(a.repeats, a.seconds)

@@ -5,6 +5,16 @@ stored as ``assets/mpc_demos/<task>.npz`` (``assets/mpc_handoff.MPCDemo``).
 
     .venv/bin/python scripts/make_mpc_demos.py --task handoff
     .venv/bin/python scripts/make_mpc_demos.py --task pour
+    .venv/bin/python scripts/make_mpc_demos.py --task doorknob
+
+Doorknob (:func:`make_doorknob`, ``assets/mpc_doorknob.py``): the knob where
+the doorknob MPC model has it, the default hand's fingertip grasp on it, the
+approach-grasp-twist-pull motion (the scripted demonstration's timing and
+door/knob angles), the same annotations and ``retarget_run``; the result
+converted onto the doorknob model's wrist + finger actuators (checked to
+1 mm), stored as ``assets/mpc_demos/doorknob.npz``.  Run it with
+``OPENBLAS_NUM_THREADS=1`` to reproduce the committed file bit for bit
+(2-threaded BLAS gives up to 0.02 rad other angles through the retarget).
 
 Pour (:func:`bottle_scene`): the same with the bottle
 (``assets/mpc_pour.bottle_mesh``) where the mug stood, the default contact
@@ -140,6 +150,30 @@ def bottle_scene(n_frames, fps, density=0.3):
     return motion, _bake_source(motion, rig, bottle_obj, (arm, hand_obj)), (arm, hand_obj)
 
 
+def knob_scene(fps=None):
+    """The default scene with the knob (``assets/mpc_doorknob``) at the door:
+    the fingertip grasp (``mpc_doorknob.knob_grasp``) on the upright knob,
+    the approach-grasp-twist-pull motion baked: as :func:`source_scene`,
+    plus the grasp's measurements (dict)."""
+    import bpy
+    from mathutils import Matrix
+    from assets import mpc_doorknob as kd
+    from assets import mpc_tasks as mt
+    from contact_edit_ext.operators import bridge
+    arm, hand_obj, mug_obj, rig, hand = _default_scene()
+    bpy.data.objects.remove(mug_obj)
+    V, F = kd.knob_mesh()
+    knob_obj = bpy.data.objects.new("CE_Knob", bridge.mesh_from_arrays(bpy, "CE_Knob", V, F, smooth=False))
+    bpy.context.scene.collection.objects.link(knob_obj)
+    knob_obj.matrix_world = Matrix(kd.solve_matrix().tolist())
+    bpy.context.view_layer.update()
+    grasp, pre, info = kd.knob_grasp(rig, hand, bridge.surface_mesh(knob_obj))
+    motion = kd.knob_motion(rig, grasp, pre, fps=fps or mt.FPS)
+    knob_obj.matrix_world = Matrix(motion.object_matrices[0].tolist())
+    bpy.context.view_layer.update()
+    return motion, _bake_source(motion, rig, knob_obj, (arm, hand_obj)), (arm, hand_obj), info
+
+
 def palm_axis(wrapper, arm, side="-Z"):
     """The Allegro's palm axis patch: ``annotate_from_bones`` draws finger
     axes on the palm side (+Z of the Allegro's bones) but finds no skin on
@@ -257,6 +291,62 @@ def make_demo(out, n_frames=96, fps=24.0, shift=0.15, n_control=28, rounds=3, ma
                   "retarget": {k: rep[k] for k in ("timings", "refine", "fit", "metrics") if k in rep}}
 
 
+def make_doorknob(out, n_control=28, rounds=3, max_pairs=150, workers=1, frame_range=None, tmp=None, markers=USED,
+                  marker_weight=MARKER_WEIGHT, check_frames=7, weight_object=0.0):
+    """The doorknob demonstration (``assets/mpc_doorknob``): source
+    (:func:`knob_scene`), the hand-off's annotations, ``retarget_run``, the
+    result converted onto the doorknob model and checked (the model's
+    palm/finger bodies within ``CHECK_TOL`` of the retargeted ones at
+    ``check_frames`` frames); returns (arrays, summary)."""
+    import tempfile
+    import bpy
+    from assets import mpc_doorknob as kd
+    from contact_edit_ext.operators.grasp import solve as gs
+    from contact_edit_ext.operators.retarget import state
+    from contact_edit_ext.operators.robots.importer import robot_info
+    _setup()
+    tmp = pathlib.Path(tmp or tempfile.mkdtemp(prefix="mpc_demo_"))
+    t, t0 = {}, time.perf_counter()
+    motion, names, generating, grasp = knob_scene()
+    t["source_s"], t0 = time.perf_counter() - t0, time.perf_counter()
+    s, arm, wrapper, imp = annotate(names, generating, tmp, markers, marker_weight)
+    t["import_annotate_s"], t0 = time.perf_counter() - t0, time.perf_counter()
+    if frame_range is not None:
+        s.frame_start, s.frame_end = (int(f) for f in frame_range)
+    from mathutils import Matrix                 # the Allegro placed at the door: its root's bounds are +-2 hand sizes
+    arm.matrix_world = Matrix(kd.allegro_placement().tolist())
+    bpy.context.view_layer.update()
+    rr = tmp / "retarget.json"
+    assert bpy.ops.contact_edit.retarget_run(n_control=int(n_control), rounds=int(rounds), max_pairs=int(max_pairs),
+                                             workers=int(workers), measure_every=max(1, motion.n_frames // 4),
+                                             weight_object=float(weight_object), report_path=str(rr)) == {"FINISHED"}
+    t["retarget_s"], t0 = time.perf_counter() - t0, time.perf_counter()
+    res = state.session(bpy.context).result
+    frames = np.asarray(res.frames, np.int64)
+    rig = gs.rig_of(arm, wrapper)
+    arrays, err, rest_err = kd.demo_arrays(res, rig, robot_info(arm), check_frames)
+    t["convert_s"] = time.perf_counter() - t0
+    rep = json.loads(rr.read_text())
+    meta = {"task": "doorknob", "fps": float(res.fps), "frames": [int(frames[0]), int(frames[-1])],
+            "n_frames": int(motion.n_frames), "n_control": int(n_control), "rounds": int(rounds),
+            "max_pairs": int(max_pairs), "markers": list(markers), "marker_weight": float(marker_weight),
+            "weight_object": float(weight_object),
+            "dof_names": [d.name for d in rig.dofs], "pairs": int(len(arrays["pair_body"])),
+            "contacts": arrays.pop("contacts"), "allegro_dofs": int(imp["dofs"]), "source_grasp": grasp,
+            "check_m": err, "rest_check_m": rest_err, "timings_s": {k: round(v, 2) for k, v in t.items()},
+            "retarget": {"refine": rep["refine"], "fit": rep["fit"], "kept": rep["transfer"]["kept"],
+                         "contact_m": {k: rep["metrics"]["contact"][k] for k in ("mean", "max")},
+                         "intersection_percent": {k: rep["metrics"][k]["mean_percent"]
+                                                  for k in ("object", "self", "table")}}}
+    path = kd.save_demo(out, arrays, meta)
+    from contact_edit_ext.assets import mpc_tasks as emt       # the package's copy (relative imports)
+    meta["demo_stats"] = emt.demo_stats(emt.doorknob_task(path=path))
+    path = kd.save_demo(out, arrays, meta)
+    return arrays, {"file": str(path), "bytes": path.stat().st_size, **{k: meta[k] for k in (
+        "pairs", "contacts", "frames", "check_m", "source_grasp", "demo_stats", "timings_s")},
+        "retarget": {k: rep[k] for k in ("timings", "refine", "fit", "metrics") if k in rep}}
+
+
 def make_handoff(out, **kw):
     return make_demo(out, task="handoff", **kw)
 
@@ -285,7 +375,7 @@ def check_rebuild(task, again):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--task", choices=("handoff", "pour"), default="handoff")
+    ap.add_argument("--task", choices=("handoff", "pour", "doorknob"), default="handoff")
     ap.add_argument("--out", default=None, help="the .npz (default assets/mpc_demos/<task>.npz)")
     ap.add_argument("--frames", type=int, default=96)
     ap.add_argument("--fps", type=float, default=24.0)
@@ -297,9 +387,17 @@ def main(argv=None):
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--markers", nargs="+", default=list(USED), choices=MARKERS)
     ap.add_argument("--marker-weight", type=float, default=MARKER_WEIGHT)
+    ap.add_argument("--weight-object", type=float, default=0.0,
+                    help="doorknob: the retargeting's object term (0 = off, the panel's default)")
     a = ap.parse_args(argv)
     _setup()
     out = a.out or OUT / f"{a.task}.npz"
+    if a.task == "doorknob":
+        _, summary = make_doorknob(out, n_control=a.control, rounds=a.rounds, max_pairs=a.max_pairs,
+                                   workers=a.workers, frame_range=a.range, markers=tuple(a.markers),
+                                   marker_weight=a.marker_weight, weight_object=a.weight_object)
+        print(json.dumps(summary, indent=1, default=float))
+        return 0
     _, summary = make_demo(out, n_frames=a.frames, fps=a.fps, n_control=a.control, rounds=a.rounds,
                               max_pairs=a.max_pairs, workers=a.workers, frame_range=a.range,
                               markers=tuple(a.markers), marker_weight=a.marker_weight, task=a.task)

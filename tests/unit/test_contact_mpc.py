@@ -18,7 +18,9 @@ from contact_edit_ext.solvers.sim.mpc.sampling import STATE
 
 @pytest.fixture(scope="module")
 def task():
-    return mpc_tasks.doorknob_task()
+    """The doorknob task with its scripted demonstration (the numbers below are that demonstration's;
+    the retargeted default is tested in test_mpc_doorknob_demo.py)."""
+    return mpc_tasks.doorknob_task(demo="scripted")
 
 
 @pytest.fixture(scope="module")
@@ -243,8 +245,8 @@ def test_the_touch_only_demonstration_fails_open_loop_and_a_squeeze_completes():
     """The kinematic demonstration (fingers touch, no squeeze) slips on the knob when replayed open loop;
     3 % more closing turns the knob past the latch and opens the door: there is something to plan."""
     open_loop = mpc.BUDGET.replace(samples=2, sigma2=0.0, horizon=0.01, threads=1)
-    touch = mpc.track(mpc_tasks.doorknob_task(), open_loop)
-    squeeze = mpc.track(mpc_tasks.doorknob_task(squeeze=0.03), open_loop)
+    touch = mpc.track(mpc_tasks.doorknob_task(demo="scripted"), open_loop)
+    squeeze = mpc.track(mpc_tasks.doorknob_task(squeeze=0.03, demo="scripted"), open_loop)
     assert not touch.completion["completed"] and touch.completion["knob_max_deg"] < 20
     assert touch.ttf.failed and touch.ttf.percent < 50
     assert squeeze.completion["completed"] and squeeze.completion["door_max_deg"] > 30

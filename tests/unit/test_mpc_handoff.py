@@ -131,6 +131,8 @@ def test_study_tables_per_task():
     h = b._table(free, mpc.BUDGET, 1, 7.9, "handoff").splitlines()
     assert h[2].count("|") == h[3].count("|") == 10 and "dropped" in h[2]
     assert h[5] == "| ours | 1 | 20.0 | 20.0-20.0 | 0/1 | 1/1 | 25.0 | 5.0 | 26 |"
+    only = b._table(free[:2], mpc.BUDGET, 1, 7.9, "handoff", variants=("ours",)).splitlines()     # --variants ours
+    assert len(only) == 6 and only[5] == h[5]
 
 
 # ------------------------------------------------------------------ the bottle lift-and-pour (assets/mpc_pour.py)
