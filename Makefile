@@ -19,7 +19,7 @@ demo: $(STAMP)
 	$(PY) scripts/demo.py --out out
 
 test: $(STAMP)
-	$(PY) -m pytest -q -n 2 --dist loadgroup tests
+	$(PY) -m pytest -q -n 2 --dist loadgroup --no-loadscope-reorder tests
 
 # BLENDER=/path/to/blender[:/other/blender]: the Blenders to test in (tests/blender/blenders.py)
 test-blender: $(STAMP)
