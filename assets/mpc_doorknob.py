@@ -264,9 +264,8 @@ def allegro_placement():
     """(4, 4) world <- armature of the imported Allegro before the retarget:
     its rest palm ``PLACE`` back from the closed knob's centre in the
     doorknob model's grasp orientation (``mt._palm_frame``), so the
-    retargeted root angles stay small (its root location is bounded to
-    +-2 hand sizes about the armature, and Euler angles far from 0 invite
-    branch changes)."""
+    retargeted root angles stay small (the retarget follows the source from
+    anywhere: the root's location window slides with it, pose.root_window)."""
     import mujoco
     pos, q = mt._palm_frame()
     R = np.zeros(9)

@@ -205,8 +205,9 @@ class _Step(JobOperator):
         n = min(opt.n_control, max(4, len(res.frames)))
         box = {}
         from ...solvers.retarget.pipeline import fit_bounds
-        res.spline = yield from in_thread(lambda: spline.fit(res.theta, n, *fit_bounds(rig),
-                                                             mask=~res.invalid, dof_names=res.dof_names),
+        bounds = fit_bounds(rig, sess.problem.root_dofs)
+        res.spline = yield from in_thread(lambda: spline.fit(res.theta, n, *bounds, mask=~res.invalid,
+                                                             dof_names=res.dof_names),
                                           box, "fitting")
         res.timings["fit_s"] = time.perf_counter() - t
         fitted = res.spline.evaluate(np.arange(len(res.frames)))
@@ -220,7 +221,7 @@ class _Step(JobOperator):
             t = time.perf_counter()
             box.clear()
             res.spline = yield from in_thread(
-                lambda: refine.correct(sess.problem, res.spline, *fit_bounds(rig), threshold=opt.acc_threshold,
+                lambda: refine.correct(sess.problem, res.spline, *bounds, threshold=opt.acc_threshold,
                                        iterations=opt.correct), box, "correcting the curve")
             res.timings["correct_s"] = time.perf_counter() - t
             c = res.spline.info["correction"]

@@ -263,12 +263,18 @@ class RetargetResult:
         return r
 
 
-def fit_bounds(rig):
-    """(lower, upper) for the spline fit: the rig's bounds, except rotation
-    DOFs with a full-circle range (a free root), which the per-frame solve
-    unwraps past +-pi, are left unbounded."""
+def fit_bounds(rig, root_dofs=None):
+    """(lower, upper) for the spline fit: the rig's bounds, except those the
+    per-frame solve slides with the motion (``pose.root_window``), left
+    unbounded: rotation DOFs with a full-circle range (a free root,
+    unwrapped past +-pi) and the location DOFs of the root (``root_dofs``,
+    default ``problem.default_root_dofs``)."""
+    from .problem import default_root_dofs
     lo, hi = np.array(rig.lower, float), np.array(rig.upper, float)
-    full = np.array([d.kind == "rot" for d in rig.dofs]) & (hi - lo >= 2 * np.pi - 1e-6)
+    kind = np.array([d.kind for d in rig.dofs])
+    full = (kind == "rot") & (hi - lo >= 2 * np.pi - 1e-6)
+    root = default_root_dofs(rig) if root_dofs is None else np.asarray(root_dofs, np.int64)
+    full[root[kind[root] == "loc"]] = True
     lo[full], hi[full] = -np.inf, np.inf
     return lo, hi
 
@@ -306,12 +312,12 @@ def run(seq, rig, atlas, markers, options=None, progress=None, stop=None, source
     T["refine_s"] = time.perf_counter() - t
     t = time.perf_counter()
     n_control = min(opt.n_control, max(4, seq.n_frames))
-    res.spline = spline_mod.fit(res.theta, n_control, *fit_bounds(rig), mask=~res.invalid,
-                                dof_names=res.dof_names)
+    bounds = fit_bounds(rig, prob.root_dofs)
+    res.spline = spline_mod.fit(res.theta, n_control, *bounds, mask=~res.invalid, dof_names=res.dof_names)
     T["fit_s"] = time.perf_counter() - t
     if opt.correct:
         t = time.perf_counter()
-        res.spline = refine_mod.correct(prob, res.spline, *fit_bounds(rig), threshold=opt.acc_threshold,
+        res.spline = refine_mod.correct(prob, res.spline, *bounds, threshold=opt.acc_threshold,
                                         iterations=opt.correct)
         T["correct_s"] = time.perf_counter() - t
     T["total_s"] = time.perf_counter() - t0

@@ -81,6 +81,29 @@ class FrameResult:
     cpu: float = 0.0                # CPU seconds of this process (the per-core cost under a loaded machine)
 
 
+def root_window(problem, theta0, free):
+    """(lower, upper) bounds of the DOFs ``free`` for a solve from
+    ``theta0``: the rig's, except on the floating root, which follows the
+    source wherever it goes.  A full-circle rotation range (a root's
+    -pi..pi) is periodic: a window of +-pi around the start, so a motion can
+    turn through +-pi (the result is unwrapped, continuous in time).  The
+    root's location DOFs get a window of their own width (scene units, about
+    four hand sizes) centred on the start: the rig's box is about the
+    armature's rest (the grasp solver's workspace), and a source motion
+    that reaches past it would otherwise leave the root stuck on its bound
+    until the contacts pull it off in one jump."""
+    rig = problem.rig
+    lo, hi = rig.lower[free].copy(), rig.upper[free].copy()
+    start = theta0[free]
+    kind = np.array([rig.dofs[k].kind for k in free])
+    circle = (kind == "rot") & (hi - lo >= 2 * np.pi - 1e-9)
+    lo[circle], hi[circle] = start[circle] - np.pi, start[circle] + np.pi
+    slide = (kind == "loc") & np.isin(free, problem.root_dofs) & np.isfinite(hi - lo)
+    half = 0.5 * (hi - lo)[slide]
+    lo[slide], hi[slide] = start[slide] - half, start[slide] + half
+    return lo, hi
+
+
 class PoseObjective:
     """Eq. 6.3 of frame ``f`` on the free DOFs (``x = theta[free]``); the
     interface ``LMStepper`` drives (residuals, residual_jacobian, full,
@@ -106,13 +129,7 @@ class PoseObjective:
         self.free = np.flatnonzero(mask)
         if len(self.free) == 0:
             raise ContactEditError("No DOF is free to solve")
-        self.lower, self.upper = rig.lower[self.free].copy(), rig.upper[self.free].copy()
-        # a full-circle rotation range (a root's -pi..pi) is periodic: a window of +-pi around the
-        # start, so a motion can turn through +-pi (the result is then unwrapped, continuous in time)
-        rot = np.array([rig.dofs[k].kind == "rot" for k in self.free], bool)
-        circle = rot & (self.upper - self.lower >= 2 * np.pi - 1e-9)
-        self.lower[circle] = self.theta0[self.free][circle] - np.pi
-        self.upper[circle] = self.theta0[self.free][circle] + np.pi
+        self.lower, self.upper = root_window(problem, self.theta0, self.free)
         u = self.u = problem.length_unit
         w = problem.weights
         # --- rows: markers | key origins | key tasks | table vertices | object vertices | contacts

@@ -245,6 +245,41 @@ def test_the_task_sites_sit_on_the_skinned_contacts(scene):
     assert max(err_h) < 1e-6 and max(err_o) < 1e-9
 
 
+def test_the_task_model_holds_a_root_that_left_the_rigs_box(scene):
+    """The retargeting lets the floating root follow the source past the
+    rig's box about the armature (``pose.root_window``): the tracking
+    model's root slides and their actuators' control ranges are widened to
+    the retargeted curve (1 cm spare), the scene's own stay the box."""
+    import copy
+    from contact_edit_ext.operators.retarget import state
+    from contact_edit_ext.operators.sim import scene as sc
+    from contact_edit_ext.operators.sim.track import object_matrices
+    from contact_edit_ext.solvers.retarget.problem import default_root_dofs
+    from contact_edit_ext.solvers.sim.mpc.from_retarget import task_from_retarget
+    res = copy.deepcopy(state.session(bpy.context).result)
+    read = sc.read_scene(bpy.context, scene.arm.name, scene.hand.name, scene.mug.name)
+    rig, sim = read.rig, read.sim
+    loc = [k for k in default_root_dofs(rig) if rig.dofs[k].kind == "loc"]
+    assert len(loc) == 3
+    k = loc[0]
+    box = sim.model.jnt_range[sim.dof_joint[k]].copy()
+    col = res.dof_names.index(rig.dofs[k].name)
+    res.spline.control[:, col] += (box[1] - box[0]) / sim.dof_scale[k]        # a box width past it
+    q = res.spline.evaluate(np.arange(len(res.frames)))[:, col] * sim.dof_scale[k]
+    assert q.max() > box[1] + 0.05
+    task, _ = task_from_retarget(res, sim, rig, scene.mug.name, object_matrices(bpy.context, scene.mug, res.frames),
+                                 max_pairs=8)
+    j = task.model.joint(sim.model.joint(int(sim.dof_joint[k])).name)
+    a = task.model.actuator(sim.model.actuator(int(sim.dof_actuator[k])).name)
+    np.testing.assert_allclose(j.range, [min(box[0], q.min() - 0.01), q.max() + 0.01], atol=1e-9)
+    np.testing.assert_allclose(a.ctrlrange, j.range, atol=1e-9)
+    np.testing.assert_allclose(sim.model.jnt_range[sim.dof_joint[k]], box)          # the scene's own: unchanged
+    for other in loc[1:]:                                       # inside the box already: unchanged
+        name = sim.model.joint(int(sim.dof_joint[other])).name
+        np.testing.assert_allclose(task.model.joint(name).range, sim.model.jnt_range[sim.dof_joint[other]])
+    assert task.model.jnt_limited[j.id]                         # still limited: the widened range
+
+
 @pytest.fixture(scope="module")
 def robot(registered, tmp_path_factory):
     """The same scene with the 16-DOF rigid robot hand (a 6-DOF palm root)

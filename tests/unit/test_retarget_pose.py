@@ -427,3 +427,36 @@ def test_correct_brings_the_fitted_curve_onto_the_contacts(longer):
             assert acc <= threshold * 1.001
     with pytest.raises(ContactEditError, match="DOFs over"):
         refine.correct(prob, spline.fit(th[:, :6], 4), lo, hi)
+
+
+def test_root_follows_a_motion_past_its_location_bounds(hand):
+    """The rig's root location box (the grasp solver's workspace about the
+    armature's rest: here +-25 cm) does not hold a source motion back that
+    travels 80 cm: the pose solves slide a window of the box's width with
+    the root (``pose.root_window``) and the spline fit leaves the root's
+    location unbounded (``pipeline.fit_bounds``).  Before, pass 1 stayed on
+    the bound until the contacts pulled the hand off it in one jump, and
+    the fit clipped the curve to the box."""
+    import copy
+    from contact_edit_ext.solvers.retarget import pipeline, spline
+    tight = copy.copy(hand)
+    tight.lower, tight.upper = hand.lower.copy(), hand.upper.copy()
+    tight.lower[:3], tight.upper[:3] = -0.25, 0.25
+    F = 11
+    thetas = grasp_thetas(hand, F)
+    thetas[:, 0] += np.linspace(0.0, 0.8, F)                    # 8 cm per frame, to x = 0.9 m
+    prob, _, _ = _motion(tight, thetas)
+    roots = passes.pass1_root(prob)
+    assert np.abs(roots[:, :3] - thetas[:, :3]).max() < 0.05
+    th = passes.pass2(prob, roots)
+    assert np.abs(th[:, :3] - thetas[:, :3]).max() < 5e-4        # metres
+    assert np.abs(th - thetas)[:, 3:].max() < 0.02
+    lo, hi = pipeline.fit_bounds(tight, prob.root_dofs)
+    assert np.isinf(lo[:6]).all() and np.isinf(hi[:6]).all()
+    assert np.array_equal(lo[6:], tight.lower[6:]) and np.array_equal(hi[6:], tight.upper[6:])
+    curve = spline.fit(th, F, lo, hi).evaluate(np.arange(F))
+    assert np.abs(curve[:, 0] - thetas[:, 0]).max() < 1e-3
+    # the window slides with the start and keeps the box's width
+    w_lo, w_hi = pose.root_window(prob, th[-1], np.arange(tight.n_dofs))
+    np.testing.assert_allclose([w_lo[0], w_hi[0]], [th[-1, 0] - 0.25, th[-1, 0] + 0.25])
+    assert np.array_equal(w_lo[6:], tight.lower[6:])

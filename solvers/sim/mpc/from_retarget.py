@@ -160,6 +160,32 @@ def _contact_arrays(result, rig, theta0):
     return frame, faces, bary, obj, hand0, np.argmax(bnd.W, axis=1)
 
 
+ROOT_MARGIN_M = 0.01
+
+
+def cover_root(spec, sim, rig, theta):
+    """Widen the root bone's slide joints of ``spec`` (a copy of the scene's)
+    so their ranges and their position actuators' control ranges hold the
+    retargeted root locations ``theta`` (F, D, rig units) with
+    ``ROOT_MARGIN_M`` to spare.  The scene gives the root the rig's box about
+    the armature (the grasp preview's workspace); the retargeting lets the
+    floating root follow the source past it (``retarget.pose.root_window``),
+    and a tracked motion clipped to the box would leave its contacts."""
+    from ...retarget.problem import default_root_dofs
+    for k in default_root_dofs(rig):
+        if rig.dofs[k].kind != "loc" or sim.dof_scale[k] == 0:
+            continue
+        j = spec.joint(sim.model.joint(int(sim.dof_joint[k])).name)
+        if j.limited != mujoco.mjtLimited.mjLIMITED_TRUE:
+            continue
+        q = theta[:, k] * sim.dof_scale[k]
+        rng = [min(j.range[0], q.min() - ROOT_MARGIN_M), max(j.range[1], q.max() + ROOT_MARGIN_M)]
+        j.range = rng
+        act = spec.actuator(sim.model.actuator(int(sim.dof_actuator[k])).name)
+        if act.ctrllimited == mujoco.mjtLimited.mjLIMITED_TRUE:
+            act.ctrlrange = rng
+
+
 def task_from_retarget(result, sim, rig, object_name, matrices, max_pairs=MAX_PAIRS, name="retarget"):
     """(:class:`MPCTask`, :class:`TrackMap`) -- see the module doc.
     ``matrices`` (F, 4, 4) the object's rigid world matrices at the result's
@@ -175,6 +201,7 @@ def task_from_retarget(result, sim, rig, object_name, matrices, max_pairs=MAX_PA
     expected = np.zeros((F, len(picks)), bool)
     expected[frame, nearest] = True
     spec = sim.spec.copy()
+    cover_root(spec, sim, rig, theta_f)
     adr = sim.object_qpos[object_name]
     X0 = _pose(sim.model.qpos0[adr:adr + 7])
     obj_frame = np.linalg.inv(X0) @ M[0]                                # body <- object frame
