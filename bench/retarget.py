@@ -210,7 +210,7 @@ def targets_comparison(images=None, n_frames=48, n_control=18, fps=30.0, every=4
         rep_path = pathlib.Path(tempfile.mkdtemp()) / "run.json"
         t0 = time.perf_counter()
         bpy.ops.contact_edit.retarget_run(n_control=n_control, measure_every=every, rounds=rounds,
-                                          correct_iterations=0, report_path=str(rep_path))
+                                          correct_iterations=0, chart_scales=mode.upper(), report_path=str(rep_path))
         t_run = time.perf_counter() - t0
         sess = state.session(bpy.context)
         prob, res, rig, seq = sess.problem, sess.result, sess.rig, sess.seq

@@ -14,7 +14,7 @@ load_extension()
 # group at the end (longest-processing-time-first).  A wrong or missing value costs minutes,
 # never a result.
 HEAVY = {"blender": 660, "bpy_module/test_sim_track.py": 180, "bpy_module/test_rigify.py": 150,
-         "bpy_module/test_retarget_blender.py": 130, "bpy_module/test_retarget_targets.py": 125,
+         "bpy_module/test_retarget_blender.py": 130, "bpy_module/test_retarget_targets.py": 150,
          "bpy_module/test_drafting.py": 80, "bpy_module/test_cli_pipelines.py": 80,
          "bpy_module/test_extension.py": 73, "fuzz/test_fuzz.py": 72, "bpy_module/test_full_body.py": 65,
          "bpy_module/test_posed_tools.py": 65, "bpy_module/test_robot_hold.py": 60,

@@ -56,8 +56,10 @@ def reference_mesh(context, source, frame):
     return mesh, moved
 
 
-def atlas_from_settings(context, s, source_mesh=None, moved=None):
-    """The :class:`Atlas` of the panel's charts."""
+def atlas_from_settings(context, s, source_mesh=None, moved=None, radius=None, scales=None):
+    """The :class:`Atlas` of the panel's charts; ``radius`` (scene units)
+    and ``scales`` ('EXPLICIT' | 'AUTO') default to the panel's Chart Radius
+    and Chart Scales."""
     from ...solvers.retarget.atlas import Atlas, Chart
     if not len(s.charts):
         raise ContactEditError("No charts: pair an axis on the source hand with one on the target hand")
@@ -71,8 +73,9 @@ def atlas_from_settings(context, s, source_mesh=None, moved=None):
         sp = read(s.source, _item(s.source, c.source_patch, "source"))
         tp = read(s.target_hand, _item(s.target_hand, c.target_patch, "target")) if c.target_patch else None
         charts.append(Chart(moved(sp.axis), None if tp is None else tp.axis, c.radial_scale, c.axis_scale,
-                            name=c.source_patch))
-    return Atlas(source_mesh, tgt, charts, radius=s.chart_radius, scales=s.chart_scales.lower())
+                            name=c.source_patch, radius=c.radius or None, anchor=c.anchor.lower()))
+    return Atlas(source_mesh, tgt, charts, radius=s.chart_radius if radius is None else radius,
+                 scales=(s.chart_scales if scales is None else scales).lower())
 
 
 def _has_patch(obj, name):

@@ -129,7 +129,8 @@ class _Step(JobOperator):
         sess = state.session(context)
         sess.require("contacts")
         t = time.perf_counter()
-        atlas = atlas_from_settings(context, s)
+        src = s if self.use_panel_settings else self                 # the operator's chart options, as the others
+        atlas = atlas_from_settings(context, s, radius=src.chart_radius, scales=src.chart_scales)
         markers = markers_from_settings(s)
         contacts = sess.source_contacts
         sess.seq = sess.seq_source

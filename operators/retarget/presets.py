@@ -12,7 +12,8 @@ Schema (``kind`` 'contact_edit.retarget_annotations', ``schema`` 1)::
      "source": {"object", "fingerprint", "patches": [AEPatch.to_dict + "name"],
                 "groups": {name: [vertex indices]}},
      "target": {... the same ...},
-     "charts": [{"source_patch", "target_patch", "radial_scale", "axis_scale"}],
+     "charts": [{"source_patch", "target_patch", "radial_scale", "axis_scale",
+                 "anchor": "BASE" | "TIP", "radius": metres, 0 = the Chart Radius (missing: BASE, 0)}],
      "markers": [{"source_patch", "target_patch", "mode", "weight"}],
      "chart_radius": metres, "chart_scales": "EXPLICIT" | "AUTO" (missing: EXPLICIT)}
 """
@@ -57,7 +58,8 @@ def save(s, name):
     data = {"kind": KIND, "schema": SCHEMA, "name": name,
             "source": _side(s.source, src), "target": _side(s.target_hand, tgt),
             "charts": [{"source_patch": c.source_patch, "target_patch": c.target_patch,
-                        "radial_scale": c.radial_scale, "axis_scale": c.axis_scale} for c in s.charts],
+                        "radial_scale": c.radial_scale, "axis_scale": c.axis_scale, "anchor": c.anchor,
+                        "radius": c.radius} for c in s.charts],
             "markers": [{"source_patch": m.source_patch, "target_patch": m.target_patch, "mode": m.mode,
                          "weight": m.weight} for m in s.markers],
             "chart_radius": s.chart_radius, "chart_scales": s.chart_scales}
@@ -112,6 +114,12 @@ def apply(s, name):
     if data.get("chart_scales", "EXPLICIT") not in ("EXPLICIT", "AUTO"):
         raise ContactEditError(f"Preset {name!r}: chart_scales must be EXPLICIT or AUTO, "
                                f"got {data['chart_scales']!r}")
+    for c in data.get("charts", ()):
+        if c.get("anchor", "BASE") not in ("BASE", "TIP"):
+            raise ContactEditError(f"Preset {name!r}: a chart's anchor must be BASE or TIP, got {c['anchor']!r}")
+        r = c.get("radius", 0.0)
+        if isinstance(r, bool) or not isinstance(r, (int, float)) or not 0.0 <= r <= 10.0:
+            raise ContactEditError(f"Preset {name!r}: a chart's radius must be a distance from 0 to 10, got {r!r}")
     src = _build(s.source, data["source"], "source")            # everything built first
     tgt = _build(s.target_hand, data["target"], "target")
     _store(s.source, src, data["source"]["groups"])
@@ -122,6 +130,7 @@ def apply(s, name):
         it = s.charts.add()
         it.source_patch, it.target_patch = c["source_patch"], c["target_patch"]
         it.radial_scale, it.axis_scale = c["radial_scale"], c["axis_scale"]
+        it.anchor, it.radius = c.get("anchor", "BASE"), c.get("radius", 0.0)
     for m in data["markers"]:
         it = s.markers.add()
         it.source_patch, it.target_patch, it.mode, it.weight = (m["source_patch"], m["target_patch"], m["mode"],

@@ -40,6 +40,15 @@ class ContactEditRetargetChart(bpy.types.PropertyGroup):
         "axis_scale": FloatProperty(name="Axis Scale", default=1.0, min=0.01, max=100.0, soft_min=0.5,
                                     soft_max=2.0, description="lambda_a: scales the axis segments on the target "
                                                               "(longer or shorter fingers)"),
+        "anchor": EnumProperty(
+            name="Anchor", default="BASE",
+            items=[("BASE", "Base", "Contacts keep their fraction of the axis (lambda_a scales the target axis)"),
+                   ("TIP", "Tip", "Contacts keep their distance from the axis's end, the fingertip (lambda_a "
+                                  "scales that distance): long fingers grasp with their tips")],
+            description="Where the contacts are measured from along the target axis"),
+        "radius": FloatProperty(name="Radius", default=0.0, min=0.0, max=10.0, subtype="DISTANCE",
+                                description="Contacts farther than this from their axis point are dropped "
+                                            "(0: the Chart Radius)"),
     }
 
 

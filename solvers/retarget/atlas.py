@@ -13,7 +13,13 @@ exact logmap (r, theta) there (Newton shot, exp(r, theta) = p to ~1e-9 h).
 On the target, landmark k of a chart is the point at the same fraction of
 arc length along the target axis walked with ``axis_scale`` (lambda_a), with
 the target axis's direction there as reference, and the contact is traced as
-exp(radial_scale * r, theta) (lambda_s; no mirroring: hand to hand).
+exp(radial_scale * r, theta) (lambda_s; no mirroring: hand to hand).  A
+chart anchored at the tip (``anchor='tip'``) instead keeps each landmark's
+arc length to the END of the axis, times lambda_a: landmark k sits
+lambda_a * (L_s - s_k) before the end of the target axis as drawn (the
+whole target axis when it is shorter than lambda_a * L_s), so on a longer
+finger the contacts keep their distance from the fingertip (a robot hand
+with long fingers grasps with its fingertips).
 With ``scales='auto'`` the lambdas come from the annotation itself
 (``annotate.auto_scales``: the axes' lengths and girths), times the
 charts' own values.
@@ -52,6 +58,7 @@ KIND = "retarget_atlas"
 DEFAULT_RADIUS = 0.02          # metres: the authors drop contacts farther than 2 cm from their landmark
 DEFAULT_SCALES = "explicit"    # 'explicit': each chart's lambdas; 'auto': annotate.auto_scales x them (see Atlas)
 REASONS = ("radius", "empty chart", "boundary", "missed")
+ANCHORS = ("base", "tip")      # where a chart's target landmarks are measured from (module docstring)
 SEED_SPACING = 3.0              # h between the seed landmarks of the heat tables
 DESCENT_STEPS = 12             # shots along an axis toward the foot of a point, at most
 _BIG = 1e30                    # "unreachable" in the heat tables (finite: 0 * inf would be NaN)
@@ -61,13 +68,16 @@ _BIG = 1e30                    # "unreachable" in the heat tables (finite: 0 * i
 class Chart:
     """One pair of corresponding axial curves (thesis 6.2.3).  ``target_axis``
     None drops this chart's contacts (V_i = {}).  ``radius`` (mesh units)
-    overrides the atlas's cutoff for this chart."""
+    overrides the atlas's cutoff for this chart.  ``anchor``: 'base' (the
+    same fraction of the target axis) or 'tip' (the same arc length to its
+    end), see the module docstring."""
     source_axis: Axis
     target_axis: Axis | None
     radial_scale: float = 1.0      # lambda_s
     axis_scale: float = 1.0        # lambda_a
     name: str = ""
     radius: float | None = None
+    anchor: str = "base"
 
 
 @dataclass
@@ -140,19 +150,27 @@ def _check_axis(axis, mesh, what):
     return axis
 
 
-def _target_landmarks(mesh, axis, fractions, axis_scale, name):
+def _target_landmarks(mesh, axis, fractions, axis_scale, name, anchor="base", source_length=None):
     """(faces, bary, dirs) on ``mesh`` of the points at the given fractions of
-    arc length along ``axis`` walked with lambda_a = ``axis_scale``; the
-    reference direction is the outgoing one (incoming at the end).  The axis
-    is walked once, its segments split at the wanted points (a point within
-    1e-9 h of an axis point is that axis point, so the same axis with
-    lambda_a = 1 gives back exactly its own walk)."""
+    arc length along ``axis`` walked with lambda_a = ``axis_scale``; with
+    ``anchor='tip'`` the axis as drawn, the points at axis_scale *
+    source_length * (1 - fraction) before its end (the whole axis when it
+    is shorter).  The reference direction is the outgoing one (incoming at
+    the end).  The axis is walked once, its segments split at the wanted
+    points (a point within 1e-9 h of an axis point is that axis point, so
+    the same axis with lambda_a = 1 gives back exactly its own walk)."""
     tol = 1e-9 * mesh.mean_edge_length
-    L = axis.lengths * float(axis_scale)
+    tip = anchor == "tip"
+    L = axis.lengths * (1.0 if tip else float(axis_scale))
     joints = np.concatenate([[0.0], np.cumsum(L)])
     m = len(joints)
     args.check_trace_lengths(mesh, [joints[-1]], f"The target axis of chart {name!r}")
-    want = np.clip(fractions, 0.0, 1.0) * joints[-1]
+    f = np.clip(fractions, 0.0, 1.0)
+    if tip:
+        span = min(float(axis_scale) * float(source_length), joints[-1])
+        want = np.clip(joints[-1] - span * (1.0 - f), 0.0, joints[-1])
+    else:
+        want = f * joints[-1]
     seg = np.clip(np.searchsorted(joints, want, side="right") - 1, 0, m - 2)
     off = want - joints[seg]
     at_next = off >= L[seg] - tol
@@ -209,7 +227,8 @@ class Atlas:
                 c.target_axis, target_mesh, f"The target axis of chart {name!r}")
             rad = None if c.radius is None else args.positive(f"radius of chart {name!r}", c.radius)
             self.charts.append(Chart(src, tgt, args.scale(f"radial_scale of chart {name!r}", c.radial_scale),
-                                     args.scale(f"axis_scale of chart {name!r}", c.axis_scale), name, rad))
+                                     args.scale(f"axis_scale of chart {name!r}", c.axis_scale), name, rad,
+                                     args.choice(f"anchor of chart {name!r}", c.anchor, ANCHORS)))
         if len({c.name for c in self.charts}) != len(self.charts):
             raise ContactEditError("Chart names must be different from each other")
         self.scales = args.choice("scales", DEFAULT_SCALES if scales is None else scales, SCALE_MODES)
@@ -223,11 +242,13 @@ class Atlas:
 
     # ------------------------------------------------------------ build
     def _scale_charts(self):
-        """``lambdas`` (C, 2) and ``auto`` (see the class docstring)."""
+        """``lambdas`` (C, 2) and ``auto`` (see the class docstring; a
+        tip-anchored chart takes no automatic axial scale: it keeps the
+        source's arc lengths already)."""
         self.auto = [auto_scales(c.source_axis, c.target_axis) if self.scales == "auto" and
                      c.target_axis is not None else None for c in self.charts]
         self.lambdas = np.array([[c.radial_scale * (1.0 if a is None else a.radial),
-                                  c.axis_scale * (1.0 if a is None else a.axial)]
+                                  c.axis_scale * (1.0 if a is None or c.anchor == "tip" else a.axial)]
                                  for c, a in zip(self.charts, self.auto)])
 
     def _landmarks(self):
@@ -241,7 +262,7 @@ class Atlas:
             tgt.append((np.full(st.count, -1), np.full((st.count, 3), np.nan), np.full((st.count, 3), np.nan))
                        if ch.target_axis is None else
                        _target_landmarks(self.target_mesh, ch.target_axis, arc / max(arc[-1], 1e-300),
-                                         self.lambdas[c, 1], ch.name))
+                                         self.lambdas[c, 1], ch.name, ch.anchor, arc[-1]))
         cols = [np.concatenate(x) for x in zip(*rows)]
         offsets = np.concatenate([[0], np.cumsum([len(r[0]) for r in rows])])
         return _Landmarks(*cols, offsets, tuple(np.concatenate(x) for x in zip(*tgt)))
@@ -473,7 +494,8 @@ class Atlas:
             m = chart == c
             per[ch.name] = {"kept": int((m & (reason == "")).sum()),
                             **{r: int((m & (reason == r)).sum()) for r in REASONS},
-                            "radial_scale": float(self.lambdas[c, 0]), "axis_scale": float(self.lambdas[c, 1])}
+                            "radial_scale": float(self.lambdas[c, 0]), "axis_scale": float(self.lambdas[c, 1]),
+                            "anchor": ch.anchor}
         counts["per_chart"] = per
         counts["no_chart"] = int((chart < 0).sum())
         counts["scales"] = self.scales
@@ -494,15 +516,15 @@ class Atlas:
         "radius": m, "scales": 'auto' | 'explicit' (missing: 'explicit'),
         "source_mesh": fingerprint, "target_mesh": fingerprint, "charts": [{"name", "source_axis": Axis.to_dict(), "target_axis":
         Axis.to_dict() or None, "radial_scale", "axis_scale", "radius": m or
-        None}]}`` - the annotation only; landmarks and heat tables are
+        None, "anchor": 'base' | 'tip' (missing: 'base')}]}`` - the annotation only; landmarks and heat tables are
         rebuilt by :meth:`from_dict` (~1 s on a 24k-face hand)."""
         return {
             "schema": SCHEMA_VERSION, "kind": KIND, "radius": self.radius, "scales": self.scales,
             "source_mesh": self.source_mesh.fingerprint, "target_mesh": self.target_mesh.fingerprint,
             "charts": [{"name": c.name, "source_axis": c.source_axis.to_dict(),
                         "target_axis": None if c.target_axis is None else c.target_axis.to_dict(),
-                        "radial_scale": c.radial_scale, "axis_scale": c.axis_scale, "radius": c.radius}
-                       for c in self.charts],
+                        "radial_scale": c.radial_scale, "axis_scale": c.axis_scale, "radius": c.radius,
+                        "anchor": c.anchor} for c in self.charts],
         }
 
     @classmethod
@@ -522,8 +544,8 @@ class Atlas:
         try:
             charts = [Chart(Axis.from_dict(c["source_axis"], source_mesh),
                             None if c["target_axis"] is None else Axis.from_dict(c["target_axis"], target_mesh),
-                            c["radial_scale"], c["axis_scale"], c["name"], c.get("radius"))
-                      for c in d["charts"]]
+                            c["radial_scale"], c["axis_scale"], c["name"], c.get("radius"),
+                            c.get("anchor", "base")) for c in d["charts"]]
         except (KeyError, TypeError, ValueError) as e:
             raise ContactEditError(f"The saved atlas is damaged ({type(e).__name__}: {e})") from None
         return cls(source_mesh, target_mesh, charts, d["radius"], d.get("scales", "explicit"))

@@ -166,10 +166,13 @@ def test_annotation_preset_round_trip(scene, tmp_path, monkeypatch):
     monkeypatch.setattr(library, "preset_dir", lambda: str(tmp_path))
     s = _settings(scene, scene.objects["same_rig"], scene.objects["same_hand"], dense=False)
     s.charts[0].radial_scale = 1.3
+    s.charts[1].anchor, s.charts[1].radius = "TIP", 0.012
     s.chart_scales = "AUTO"
-    before = ([(c.source_patch, c.target_patch, c.radial_scale) for c in s.charts],
+    before = ([(c.source_patch, c.target_patch, c.radial_scale, c.anchor, c.radius) for c in s.charts],
               [(m.source_patch, m.target_patch, m.mode) for m in s.markers])
     atlas = ann.atlas_from_settings(bpy.context, s)
+    assert (atlas.charts[1].anchor, atlas.charts[1].radius) == ("tip", pytest.approx(0.012))
+    assert (atlas.charts[0].anchor, atlas.charts[0].radius) == ("base", None)       # 0: the Chart Radius
     f = np.arange(0, 20000, 97)
     b = np.full((len(f), 3), 1 / 3)
     t0 = atlas.transfer(f, b)
@@ -184,9 +187,10 @@ def test_annotation_preset_round_trip(scene, tmp_path, monkeypatch):
     s.chart_scales = "EXPLICIT"
     assert bpy.ops.contact_edit.retarget_preset_apply(name="same hand") == {"FINISHED"}
     assert s.chart_scales == "AUTO" and atlas.scales == "auto"
-    after = ([(c.source_patch, c.target_patch, c.radial_scale) for c in s.charts],
+    after = ([(c.source_patch, c.target_patch, c.radial_scale, c.anchor, c.radius) for c in s.charts],
              [(m.source_patch, m.target_patch, m.mode) for m in s.markers])
-    assert after[0] == [(a, b_, pytest.approx(r)) for a, b_, r in before[0]] and after[1] == before[1]
+    assert after[0] == [(a, b_, pytest.approx(r), an, pytest.approx(rd)) for a, b_, r, an, rd in before[0]]
+    assert after[1] == before[1]
     assert "tip index" in hand.vertex_groups
     again = ann.atlas_from_settings(bpy.context, s)
     assert again.scales == "auto" and np.array_equal(again.lambdas, atlas.lambdas)
@@ -195,6 +199,16 @@ def test_annotation_preset_round_trip(scene, tmp_path, monkeypatch):
     assert np.abs(t0.bary[t0.kept] - t1.bary[t1.kept]).max() < 1e-9
     with pytest.raises(RuntimeError, match="No retargeting preset"):
         bpy.ops.contact_edit.retarget_preset_apply(name="nope")
+    import json
+    (path,) = tmp_path.glob("*.json")
+    good = path.read_text()
+    for key, bad in (("anchor", "MIDDLE"), ("radius", "far")):
+        data = json.loads(good)
+        data["charts"][1][key] = bad
+        path.write_text(json.dumps(data))
+        with pytest.raises(RuntimeError, match=f"chart's {key}"):
+            bpy.ops.contact_edit.retarget_preset_apply(name="same hand")
+        assert [(c.anchor, c.radius) for c in s.charts] == [(a[3], pytest.approx(a[4])) for a in before[0]]
 
 
 def test_annotate_operator_pairs_a_four_finger_target(scene):

@@ -56,17 +56,21 @@ def scene(registered, tmp_path_factory):
     return sc
 
 
-def _retarget(sc, role, tmp_path, chart_scales="EXPLICIT"):
+def _retarget(sc, role, tmp_path, chart_scales="EXPLICIT", chart_radius=0.02, anchor="BASE"):
+    """``retarget_run`` EXEC onto the ``role`` target with these Chart Scales
+    and Chart Radius (operator properties) and the finger charts' Anchor."""
     ob = bpy.data.objects
     s = bpy.context.scene.contact_edit_retarget
-    s.chart_scales = chart_scales
     s.source, s.object, s.table = ob[sc.objects["source"]], ob[sc.objects["object"]], ob[sc.objects["table"]]
     s.target_rig, s.target_hand = ob[sc.objects[f"{role}_rig"]], ob[sc.objects[f"{role}_hand"]]
     pair_by_name(s)
     assert [c.target_patch for c in s.charts if c.source_patch == "little axis"] == [""]
+    for c in s.charts:
+        c.anchor = "BASE" if c.source_patch == "palm axis" else anchor
     path = tmp_path / f"{role}.json"
     r = bpy.ops.contact_edit.retarget_run(n_control=N_CONTROL, measure_every=MEASURE_EVERY, rounds=ROUNDS,
-                                          max_pairs=MAX_PAIRS, report_path=str(path))
+                                          max_pairs=MAX_PAIRS, chart_scales=chart_scales, chart_radius=chart_radius,
+                                          report_path=str(path))
     assert r == {"FINISHED"}
     return json.loads(path.read_text()), state.session(bpy.context)
 
@@ -168,6 +172,31 @@ def test_robot_through_retarget_run(scene, tmp_path):
     # curve: measured 8.18 mm (8.89 uncorrected, 9.25 with the L2 loss), alignment 0.72, hand-object 0.71 % mean
     # (1.01 uncorrected, 1.32 L2; the issue asks <= 1 %)
     _check_ours(rep, sess, {"contact": 0.0090, "alignment": 0.65, "object": 1.0})
+
+
+def test_robot_annotated_for_fingertips(scene, tmp_path):
+    """The robot as an artist annotates a long-fingered hand: the finger
+    charts anchored at the Tip (its fingers are 1.5-1.6x the source's: the
+    contacts keep their distance from the fingertip, not their fraction of
+    the finger) and a Chart Radius of 14 mm (a quarter of the source
+    fingers' girth: the contacts farther from every axis are the thenar and
+    the palm between the fingers, which a four-finger robot does not
+    have).  Measured 2.49 mm (5.07 with the 2 cm radius, 8.18 anchored at
+    the base), alignment 0.83, hand-object 0.34 %; the baselines on the same
+    contacts 3.2x and 6.6x ours (the issue asks 3x).  The radius drops 16 %
+    of the source contacts (kept 2894 of 4116, 3453 at 2 cm); measured on
+    the same 2894 the tip-anchored 2 cm run is 3.06 mm (helper analysis,
+    docs/retargeting.md)."""
+    rep, sess = _retarget(scene, "robot", tmp_path, chart_radius=0.014, anchor="TIP")
+    per = rep["transfer"]["per_chart"]
+    assert all(per[f"{f} axis"]["anchor"] == "tip" for f in ("thumb", "index", "middle", "ring"))
+    assert per["palm axis"]["anchor"] == "base"
+    assert 0.8 * rep["transfer"]["source"] < rep["transfer"]["kept"] + rep["transfer"]["radius"]
+    _check_ours(rep, sess, {"contact": 0.0028, "alignment": 0.80, "object": 0.6})
+    b = _baselines(sess, rep)
+    ours = b["ours"]["contact"]["mean"]
+    for name in ("fingertip", "dexpilot"):
+        assert b[name]["contact"]["mean"] > 3.0 * ours, name     # measured 3.22x, 6.59x
 
 
 def test_auto_scales_are_one_on_the_generating_hand(scene):

@@ -270,6 +270,52 @@ def test_auto_transfer_is_isometric_onto_a_bigger_finger(mesh, axes, big):
         Atlas(mesh, target, charts, scales="guess")
 
 
+def test_tip_anchored_transfer_keeps_the_distance_from_the_fingertip(mesh, axes, big):
+    """anchor='tip' onto the longer finger: each contact keeps its arc
+    length to the END of the axis (the fingertip), not its fraction
+    (lambda_a = 1, base) nor its distance from the start (automatic
+    scales); the automatic axial scale is not applied to it, lambda_a
+    scales the distances from the tip; onto a shorter axis the whole axis is
+    used (= base anchored); saved and rebuilt with its anchor."""
+    target, taxes = big
+    tip = Atlas(mesh, target, [Chart(axes[0], taxes[0], name="pad", anchor="tip"),
+                               Chart(axes[1], taxes[1], name="back", anchor="tip")])
+    f, b = random_points(mesh, 300, seed=11)
+    P = mesh.positions(f, b)
+    tr = tip.transfer(f, b)
+    k = tr.kept & (np.abs(P[:, 2]) < 0.4 * L)
+    assert k.sum() > 120 and tr.counts["per_chart"]["pad"]["anchor"] == "tip"
+    Q = target.positions(tr.faces[k], tr.bary[k])
+    back = P[k, 1] > 0                 # the straight axis's side (the pad axis bends at its middle, where the
+    err = np.abs((Q[:, 2] - 0.45 * L2) - (P[k, 2] - 0.45 * L))      # target's does not at the same distance)
+    assert err[back].max() < 0.0006 and np.median(err[~back]) < 0.0006
+    base = Atlas(mesh, target, [Chart(axes[0], taxes[0], name="pad"), Chart(axes[1], taxes[1], name="back")])
+    Qb = target.positions(*(x[k] for x in (lambda t: (t.faces, t.bary))(base.transfer(f, b))))
+    assert np.abs((Qb[:, 2] - 0.45 * L2) - (P[k, 2] - 0.45 * L)).max() > 0.004     # fractions: not kept
+    # automatic scales leave a tip chart's axial scale alone (its radial one still applies)
+    auto = Atlas(mesh, target, [Chart(axes[0], taxes[0], name="pad", anchor="tip")], scales="auto")
+    assert auto.lambdas[0, 1] == 1.0 and auto.auto[0].axial < 0.75
+    # lambda_a scales the distances from the tip: the last landmark stays at the tip, the first moves
+    half = Atlas(mesh, target, [Chart(axes[1], taxes[1], axis_scale=0.5, name="back", anchor="tip")])
+    (_, _), (tf, tb) = half.landmarks(0)
+    z = target.positions(tf, tb)[:, 2]
+    (_, _), (tf1, tb1) = Atlas(mesh, target, [Chart(axes[1], taxes[1], name="back", anchor="tip")]).landmarks(0)
+    z1 = target.positions(tf1, tb1)[:, 2]
+    assert abs(z[-1] - z1[-1]) < 1e-6 and (z1[-1] - z[0]) == pytest.approx(0.5 * (z1[-1] - z1[0]), rel=0.02)
+    # onto a shorter axis: the whole target axis, as the base anchor does
+    down = Atlas(target, mesh, [Chart(taxes[1], axes[1], name="back", anchor="tip")])
+    down_b = Atlas(target, mesh, [Chart(taxes[1], axes[1], name="back")])
+    np.testing.assert_allclose(down.landmarks(0)[1][1], down_b.landmarks(0)[1][1], atol=1e-9)
+    again = Atlas.from_dict(json.loads(json.dumps(tip.to_dict())), mesh, target)
+    assert [c.anchor for c in again.charts] == ["tip", "tip"]
+    old = tip.to_dict()
+    for c in old["charts"]:
+        del c["anchor"]                                # a file saved before anchors: base
+    assert [c.anchor for c in Atlas.from_dict(old, mesh, target).charts] == ["base", "base"]
+    with pytest.raises(ContactEditError, match="anchor"):
+        Atlas(mesh, target, [Chart(axes[0], taxes[0], name="pad", anchor="middle")])
+
+
 def test_repeated_rows_are_computed_once(mesh, identity):
     f, b = random_points(mesh, 60, seed=13)
     F3, B3 = np.concatenate([f, f[::-1], f]), np.concatenate([b, b[::-1], b])
