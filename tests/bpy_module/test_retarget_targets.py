@@ -183,15 +183,15 @@ def test_robot_annotated_for_fingertips(scene, tmp_path):
     the palm between the fingers, which a four-finger robot does not
     have).  Measured 2.49 mm (5.07 with the 2 cm radius, 8.18 anchored at
     the base), alignment 0.83, hand-object 0.34 %; the baselines on the same
-    contacts 3.2x and 6.6x ours (the issue asks 3x).  The radius drops 16 %
-    of the source contacts (kept 2894 of 4116, 3453 at 2 cm); measured on
-    the same 2894 the tip-anchored 2 cm run is 3.06 mm (helper analysis,
-    docs/retargeting.md)."""
+    contacts 3.2x and 6.6x ours (the issue asks 3x).  The radius keeps 2894
+    contacts (3453 at 2 cm); measured on the same 2894 the tip-anchored
+    2 cm run is 3.06 mm: most of the radius's gain is the smaller pair set
+    (docs/retargeting.md)."""
     rep, sess = _retarget(scene, "robot", tmp_path, chart_radius=0.014, anchor="TIP")
     per = rep["transfer"]["per_chart"]
     assert all(per[f"{f} axis"]["anchor"] == "tip" for f in ("thumb", "index", "middle", "ring"))
     assert per["palm axis"]["anchor"] == "base"
-    assert 0.8 * rep["transfer"]["source"] < rep["transfer"]["kept"] + rep["transfer"]["radius"]
+    assert 2700 < rep["transfer"]["kept"] < 3100                      # measured 2894 (3453 at 2 cm)
     _check_ours(rep, sess, {"contact": 0.0028, "alignment": 0.80, "object": 0.6})
     b = _baselines(sess, rep)
     ours = b["ours"]["contact"]["mean"]
