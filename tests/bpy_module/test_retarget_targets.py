@@ -143,6 +143,10 @@ def test_variant_through_retarget_run_and_the_baselines(scene, tmp_path):
     for name in ("fingertip", "dexpilot"):
         assert b[name]["contact"]["mean"] > 5.0 * ours, name     # measured 7.1x, 5.8x (the issue asks 3x)
     _tangent_check(sess)
+    # the Chart Radius at 14 mm (a quarter of the source fingers' girth, as for the robot below): measured
+    # 1.82 mm, 0.22 % (most of the gain is the smaller pair set: 1.95 mm on the same pairs at 2 cm)
+    rep, sess = _retarget(scene, "variant", tmp_path, chart_scales="AUTO", chart_radius=0.014)
+    _check_ours(rep, sess, {"contact": 0.0020, "alignment": 0.84, "object": 0.35})
 
 
 def _tangent_check(sess):
