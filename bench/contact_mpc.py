@@ -77,16 +77,16 @@ def _free_cols(rs):
             f"{100 * np.median([r['lift_m'] for r in rs]):.1f}")
 
 
-def _handoff():
+def _handoff(path=None):
     sys.path.insert(0, str(ROOT))
     from assets import mpc_handoff
-    return mpc_handoff.handoff_task()
+    return mpc_handoff.handoff_task(path or mpc_handoff.DEMO)
 
 
-def _pour():
+def _pour(path=None):
     sys.path.insert(0, str(ROOT))
     from assets import mpc_pour
-    return mpc_pour.pour_task()
+    return mpc_pour.pour_task(path or mpc_pour.DEMO)
 
 
 def _pour_line(c):
@@ -98,13 +98,14 @@ def _pour_cols(rs):
             f"{100 * np.median([r['lift_m'] for r in rs]):.1f}")
 
 
-# task -> (builder, title, per-run line, table header columns, table columns, default block / file suffix)
+# task -> (builder(mpc_tasks, demonstration path or None), title, per-run line, table header columns,
+# table columns, default block / file suffix)
 TASKS = {
-    "doorknob": (lambda mpc_tasks: mpc_tasks.doorknob_task(), "Doorknob", _doorknob_line,
+    "doorknob": (lambda mpc_tasks, path=None: mpc_tasks.doorknob_task(path=path), "Doorknob", _doorknob_line,
                  "door max (deg, median) | knob max (deg, median)", _doorknob_cols, "_doorknob_retargeted"),
-    "handoff": (lambda mpc_tasks: _handoff(), "Hand-off", _free_line,
+    "handoff": (lambda mpc_tasks, path=None: _handoff(path), "Hand-off", _free_line,
                 "dropped | end error (cm, median) | lift max (cm, median)", _free_cols, "_handoff"),
-    "pour": (lambda mpc_tasks: _pour(), "Pour", _pour_line,
+    "pour": (lambda mpc_tasks, path=None: _pour(path), "Pour", _pour_line,
              "dropped | end tilt (deg, median) | lift max (cm, median)", _pour_cols, "_pour"),
 }
 
@@ -214,10 +215,10 @@ def _variant(mpc, base, name):
     return base.replace(space="joint")
 
 
-def study(seeds, thesis, out_json, png, overrides=None, task_name="doorknob", variants=VARIANTS):
+def study(seeds, thesis, out_json, png, overrides=None, task_name="doorknob", variants=VARIANTS, demo=None):
     mpc_tasks, mpc = setup()
     build, title, line, _, _, _ = TASKS[task_name]
-    task = build(mpc_tasks)
+    task = build(mpc_tasks, demo)
     base = (mpc.THESIS if thesis else mpc.BUDGET).replace(**(overrides or {}))
     sim_seconds = task.spline.domain[1] / task.fps * base.slowdown
     # estimate from the measured cost of one planning-model step
@@ -311,6 +312,7 @@ def main(argv=None):
                     help="study: the variants to run (default all: %(choices)s)")
     ap.add_argument("--task", choices=sorted(TASKS), default="doorknob",
                     help="study: the task (default doorknob; handoff: assets/mpc_demos/handoff.npz)")
+    ap.add_argument("--demo", default=None, help="study: the demonstration .npz (default the task's committed one)")
     ap.add_argument("--json", default=None, help="study: raw numbers (default out/contact_mpc_study<_task>.json)")
     ap.add_argument("--png", default=None, help="study: the box plot (default docs/images/contact_mpc<_task>_ttf.png)")
     a = ap.parse_args(argv)
@@ -321,7 +323,7 @@ def main(argv=None):
     if a.study:
         over = {k: v for k, v in (("samples", a.samples), ("horizon", a.horizon), ("replan_ms", a.replan_ms))
                 if v is not None}
-        body = study(a.seeds, a.thesis, a.json, a.png, over, a.task, tuple(a.variants))
+        body = study(a.seeds, a.thesis, a.json, a.png, over, a.task, tuple(a.variants), a.demo)
         name = a.name or ("contact_mpc_study_thesis" if a.thesis else "contact_mpc_study") + suffix
     else:
         body = bench(a.repeats, a.seconds)

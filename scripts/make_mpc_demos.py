@@ -6,6 +6,11 @@ stored as ``assets/mpc_demos/<task>.npz`` (``assets/mpc_handoff.MPCDemo``).
     .venv/bin/python scripts/make_mpc_demos.py --task handoff
     .venv/bin/python scripts/make_mpc_demos.py --task pour
     .venv/bin/python scripts/make_mpc_demos.py --task doorknob
+    .venv/bin/python scripts/make_mpc_demos.py --task doorknob --geoms collision --out /tmp/d.npz
+
+``--geoms collision`` builds the Allegro's links and wrapper from the
+boxes and capsules MuJoCo collides instead of the visual meshes (the
+committed files: visual; docs/contact_mpc.md has what it changes).
 
 Doorknob (:func:`make_doorknob`, ``assets/mpc_doorknob.py``): the knob where
 the doorknob MPC model has it, the default hand's fingertip grasp on it, the
@@ -58,6 +63,7 @@ PALM = True                       # a palm chart on the Allegro (keeps its palm 
 USED = ("tip",)                   # the ones the demonstration uses (knuckles pull the bigger Allegro palm into the mug)
 MARKER_WEIGHT = 0.1
 FINGERS = {"thumb": "th", "index": "ff", "middle": "mf", "ring": "rf"}      # little: no Allegro finger
+GEOMS = ("visual", "collision")   # the Allegro links the wrapper is built from (import_robot_hand's geoms)
 
 
 def _setup():
@@ -190,13 +196,18 @@ def palm_axis(wrapper, arm, side="-Z"):
                                                             name="palm axis")).name
 
 
-def annotate(names, generating, tmp, markers=USED, marker_weight=MARKER_WEIGHT):
-    """Import the Allegro, annotate both hands, fill the Retarget panel;
-    returns (settings, armature, wrapper, import report)."""
+def annotate(names, generating, tmp, markers=USED, marker_weight=MARKER_WEIGHT, geoms="visual"):
+    """Import the Allegro (its links and wrapper from the ``geoms`` geoms,
+    'visual' or 'collision': the boxes and capsules MuJoCo collides),
+    annotate both hands, fill the Retarget panel; returns (settings,
+    armature, wrapper, import report)."""
     import bpy
     from contact_edit_ext.operators.retarget import annotations as ann
+    if geoms not in GEOMS:
+        raise ValueError(f"geoms must be one of {GEOMS}, got {geoms!r}")
     rep_path = pathlib.Path(tmp) / "allegro_import.json"
-    bpy.ops.contact_edit.import_robot_hand(filepath=str(ALLEGRO), wrapper_voxel=0.004, report_path=str(rep_path))
+    bpy.ops.contact_edit.import_robot_hand(filepath=str(ALLEGRO), wrapper_voxel=0.004, geoms=geoms,
+                                           report_path=str(rep_path))
     rep = json.loads(rep_path.read_text())
     ob = bpy.data.objects
     arm, wrapper = ob[rep["armature"]], ob[rep["wrapper"]]
@@ -223,13 +234,15 @@ def annotate(names, generating, tmp, markers=USED, marker_weight=MARKER_WEIGHT):
 
 
 def make_demo(out, n_frames=96, fps=24.0, shift=0.15, n_control=28, rounds=3, max_pairs=150, workers=1,
-                 frame_range=None, tmp=None, markers=USED, marker_weight=MARKER_WEIGHT, task="handoff"):
+                 frame_range=None, tmp=None, markers=USED, marker_weight=MARKER_WEIGHT, task="handoff",
+                 geoms="visual"):
     """Build, retarget, export and check the demonstration of ``task``
     ('handoff' or 'pour'); returns
     (MPCDemo, summary dict).  ``n_control`` control points of the retargeted
     curves, ``rounds`` refinement rounds, ``max_pairs`` contact pairs per
     frame, ``frame_range`` (first, last) scene frames to retarget (default
-    the whole motion: scene frames 1..n_frames)."""
+    the whole motion: scene frames 1..n_frames), ``geoms`` the Allegro
+    links the wrapper (and the simulated hand's hulls) are built from."""
     import tempfile
     import bpy
     from assets import mpc_handoff
@@ -246,7 +259,7 @@ def make_demo(out, n_frames=96, fps=24.0, shift=0.15, n_control=28, rounds=3, ma
                                  bottle_scene(n_frames, fps))
     t["source_s"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    s, arm, wrapper, imp = annotate(names, generating, tmp, markers, marker_weight)
+    s, arm, wrapper, imp = annotate(names, generating, tmp, markers, marker_weight, geoms)
     t["import_annotate_s"] = time.perf_counter() - t0
     if frame_range is not None:
         s.frame_start, s.frame_end = (int(f) for f in frame_range)
@@ -274,7 +287,8 @@ def make_demo(out, n_frames=96, fps=24.0, shift=0.15, n_control=28, rounds=3, ma
             "attached": list(motion.attached), "phases": motion.phases, "dof_names": [d.name for d in read.rig.dofs],
             "pairs": int(tmap.pairs), "contacts": int(tmap.contacts), "rounds": int(rounds),
             "max_pairs": int(max_pairs), "markers": list(markers), "marker_weight": float(marker_weight),
-            "allegro_dofs": int(imp["dofs"]), "table": table.name,
+            "allegro_dofs": int(imp["dofs"]), "geoms": geoms, "wrapper_faces": int(imp["wrapper_faces"]),
+            "table": table.name,
             "place_m": float(np.linalg.norm(M[-1, :3, 3] - M[0, :3, 3]))}
     demo = mpc_handoff.demo_from_task(mpc_task, read.sim, mug.name, theta, M, meta)
     t["task_s"] = time.perf_counter() - t0
@@ -292,12 +306,14 @@ def make_demo(out, n_frames=96, fps=24.0, shift=0.15, n_control=28, rounds=3, ma
 
 
 def make_doorknob(out, n_control=28, rounds=3, max_pairs=150, workers=1, frame_range=None, tmp=None, markers=USED,
-                  marker_weight=MARKER_WEIGHT, check_frames=7, weight_object=0.0):
+                  marker_weight=MARKER_WEIGHT, check_frames=7, weight_object=0.0, geoms="visual"):
     """The doorknob demonstration (``assets/mpc_doorknob``): source
     (:func:`knob_scene`), the hand-off's annotations, ``retarget_run``, the
     result converted onto the doorknob model and checked (the model's
     palm/finger bodies within ``CHECK_TOL`` of the retargeted ones at
-    ``check_frames`` frames); returns (arrays, summary)."""
+    ``check_frames`` frames); ``geoms`` the Allegro links the wrapper is
+    built from (the MuJoCo model collides the MJCF's own geoms either way);
+    returns (arrays, summary)."""
     import tempfile
     import bpy
     from assets import mpc_doorknob as kd
@@ -309,7 +325,7 @@ def make_doorknob(out, n_control=28, rounds=3, max_pairs=150, workers=1, frame_r
     t, t0 = {}, time.perf_counter()
     motion, names, generating, grasp = knob_scene()
     t["source_s"], t0 = time.perf_counter() - t0, time.perf_counter()
-    s, arm, wrapper, imp = annotate(names, generating, tmp, markers, marker_weight)
+    s, arm, wrapper, imp = annotate(names, generating, tmp, markers, marker_weight, geoms)
     t["import_annotate_s"], t0 = time.perf_counter() - t0, time.perf_counter()
     if frame_range is not None:
         s.frame_start, s.frame_end = (int(f) for f in frame_range)
@@ -330,7 +346,7 @@ def make_doorknob(out, n_control=28, rounds=3, max_pairs=150, workers=1, frame_r
     meta = {"task": "doorknob", "fps": float(res.fps), "frames": [int(frames[0]), int(frames[-1])],
             "n_frames": int(motion.n_frames), "n_control": int(n_control), "rounds": int(rounds),
             "max_pairs": int(max_pairs), "markers": list(markers), "marker_weight": float(marker_weight),
-            "weight_object": float(weight_object),
+            "weight_object": float(weight_object), "geoms": geoms, "wrapper_faces": int(imp["wrapper_faces"]),
             "dof_names": [d.name for d in rig.dofs], "pairs": int(len(arrays["pair_body"])),
             "contacts": arrays.pop("contacts"), "allegro_dofs": int(imp["dofs"]), "source_grasp": grasp,
             "check_m": err, "rest_check_m": rest_err, "timings_s": {k: round(v, 2) for k, v in t.items()},
@@ -389,18 +405,22 @@ def main(argv=None):
     ap.add_argument("--marker-weight", type=float, default=MARKER_WEIGHT)
     ap.add_argument("--weight-object", type=float, default=0.0,
                     help="doorknob: the retargeting's object term (0 = off, the panel's default)")
+    ap.add_argument("--geoms", choices=GEOMS, default="visual",
+                    help="the Allegro links the wrapper is built from (collision: the boxes/capsules MuJoCo "
+                         "collides; the committed demonstrations: visual)")
     a = ap.parse_args(argv)
     _setup()
     out = a.out or OUT / f"{a.task}.npz"
     if a.task == "doorknob":
         _, summary = make_doorknob(out, n_control=a.control, rounds=a.rounds, max_pairs=a.max_pairs,
                                    workers=a.workers, frame_range=a.range, markers=tuple(a.markers),
-                                   marker_weight=a.marker_weight, weight_object=a.weight_object)
+                                   marker_weight=a.marker_weight, weight_object=a.weight_object, geoms=a.geoms)
         print(json.dumps(summary, indent=1, default=float))
         return 0
     _, summary = make_demo(out, n_frames=a.frames, fps=a.fps, n_control=a.control, rounds=a.rounds,
                               max_pairs=a.max_pairs, workers=a.workers, frame_range=a.range,
-                              markers=tuple(a.markers), marker_weight=a.marker_weight, task=a.task)
+                              markers=tuple(a.markers), marker_weight=a.marker_weight, task=a.task,
+                              geoms=a.geoms)
     print(json.dumps(summary, indent=1, default=float))
     return 0
 

@@ -89,13 +89,16 @@ def _parts(model, bones, body_bone, geoms):
     visual geoms (``geoms`` 'visual'), the colliding ones ('collision') or
     both ('all'); a bone without geoms of that kind takes the others.  Mesh
     geoms come first: primitives (boxes, capsules...) are used for a bone
-    only when it has no mesh geom at all."""
+    only when it has no mesh geom at all ('collision': no colliding mesh
+    geom, so a link that collides by primitives gets those, as MuJoCo does)."""
     by_bone = {}
     for mh in model.meshes:
         b = 0 if mh.body < 0 else int(body_bone[mh.body])
         by_bone.setdefault(b, []).append(mh)
     out = {}
     for b, ms in by_bone.items():
+        if geoms == "collision":
+            ms = [m for m in ms if not m.visual] or ms
         ms = [m for m in ms if not m.primitive] or ms
         pick = ms if geoms == "all" else [m for m in ms if m.visual == (geoms == "visual")] or ms
         Vs, Fs, off = [], [], 0
@@ -272,7 +275,7 @@ def import_robot_hand(context, filepath, name="", wrapper_voxel=0.003, geoms="vi
             "model": model.name, "root": bones[0].name, "bones": len(bones),
             "joints": len(model.joints), "hinges": len(model.joints) - len(slides), "slides": slides,
             "dofs": 6 + len(model.joints) - len(driven), "parts": [o.name for o in objs],
-            "part_faces": int(sum(len(o.data.polygons) for o in objs)), "decimated": decimated,
+            "geoms": geoms, "part_faces": int(sum(len(o.data.polygons) for o in objs)), "decimated": decimated,
             "wrapper_faces": len(wrap.data.polygons) if wrap else 0, "wrapper_pieces": pieces,
             "couplings": couplings,
             "approximated": [c["note"] for c in couplings if c["in_blender"] != "driver"],

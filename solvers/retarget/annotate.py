@@ -39,12 +39,18 @@ class FingerBones:
 
 
 JITTER = 0.03          # radians: a missed ray is retried tilted by this much (8 directions, then twice as far)
+NEAR_SKIN = 0.05       # x the skin's bounding diagonal: a ray from outside the skin this near takes the nearest point
 
 
 def _hit(mesh, origins, dirs, what):
     """First skin hits of rays; a ray that misses (it can slip through a
     vertex or an edge exactly on its line, e.g. a fingertip's pole) is
-    retried tilted by ``JITTER`` and 2 ``JITTER`` radians in 8 directions."""
+    retried tilted by ``JITTER`` and 2 ``JITTER`` radians in 8 directions.
+    One that still misses starts outside the skin: where the skin has gaps
+    between its links (a robot's wrapper built from its collision boxes
+    leaves a bone bare between two of them) it takes the skin point nearest
+    its origin, when that is within ``NEAR_SKIN`` of the skin's size;
+    farther, the skin is not around the bones (an error)."""
     O = np.asarray(origins, float).reshape(-1, 3)
     D = _unit(np.asarray(dirs, float).reshape(-1, 3))
     f, b, t = ray_hits(mesh, O, D)
@@ -61,8 +67,13 @@ def _hit(mesh, origins, dirs, what):
         ok = np.flatnonzero(fi >= 0)
         if len(ok):
             f[i], b[i] = fi[ok[0]], bi[ok[0]]
-    if (f < 0).any():
-        raise ContactEditError(f"No skin around {what}: is the skin around the bones?")
+    miss = np.flatnonzero(f < 0)
+    if len(miss):
+        fc, bc = mesh.closest_points(O[miss])
+        gap = np.linalg.norm(mesh.positions(fc, bc) - O[miss], axis=1)
+        if (gap > NEAR_SKIN * np.linalg.norm(np.ptp(mesh.V, axis=0))).any():
+            raise ContactEditError(f"No skin around {what}: is the skin around the bones?")
+        f[miss], b[miss] = fc, bc
     return f, b
 
 

@@ -72,6 +72,34 @@ def test_allegro_armature_parts_and_wrapper(allegro):
     assert rig.n_dofs == 16 + 6 and rig.bind_distance.max() < 1.25 * VOXEL
 
 
+def test_collision_geoms_build_the_links_and_the_wrapper_mujoco_collides(allegro, tmp_path):
+    """``geoms='collision'``: the links from the geoms MuJoCo collides (the
+    Allegro's boxes and capsules; before, a link with any mesh took its
+    visual mesh, so 'collision' was 'visual'), one manifold wrapper around
+    them, fuller than the visual one (measured 710 vs 457 cm^3); Annotate
+    from Bones draws every axis on it although the thumb's proximal box
+    leaves its bone bare (that ray takes the nearest skin point)."""
+    from contact_edit_ext.operators.retarget import annotations as ann
+    from contact_edit_ext.solvers.retarget.metrics import mesh_volume
+    rep_v, _, wrapper_v, _ = allegro
+    rep = _import(ALLEGRO, tmp_path, geoms="collision")
+    ob = bpy.data.objects
+    arm, wrapper = ob[rep["armature"]], ob[rep["wrapper"]]
+    try:
+        assert (rep["geoms"], rep_v["geoms"]) == ("collision", "visual")
+        assert rep["part_faces"] < 0.1 * rep_v["part_faces"]                   # measured 1228 / 27258
+        assert rep["wrapper_pieces"] == 1
+        wm, wv = bridge.surface_mesh(wrapper), bridge.surface_mesh(wrapper_v)
+        assert mesh_volume(wm.V, wm.F) > 1.3 * mesh_volume(wv.V, wv.F)
+        fingers = ann.annotate_from_bones(wrapper, arm, palm_axis="Z")
+        names = {it.name for it in wrapper.contact_edit.patches}
+        assert {f"{f} axis" for f in fingers} <= names and {"th axis", "ff axis", "mf axis", "rf axis"} <= names
+    finally:
+        for n in [rep["wrapper"], *rep["parts"], rep["armature"]]:
+            if n in ob:
+                ob.remove(ob[n])
+
+
 def test_the_blender_rig_matches_mujoco_kinematics(allegro):
     """FK of the rig read back from the armature (float32 bone matrices)
     = mj_kinematics of the original model, through the stored joint map."""

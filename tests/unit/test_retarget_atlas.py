@@ -390,3 +390,26 @@ def test_points_at_landmarks_and_on_a_piece_without_charts(mesh, axes, identity)
     t2 = atlas.transfer(f, np.full((len(f), 3), 1 / 3))
     assert (t2.reason[30:] == "radius").all() and t2.counts["no_chart"] == 30
     assert np.isinf(t2.assignment.distance[30:]).all() and t2.kept[:30].mean() > 0.5
+
+
+def test_a_ray_from_a_gap_in_the_skin_takes_the_nearest_skin_point():
+    """Annotate from Bones on a skin with gaps between its links (a robot's
+    wrapper built from its collision boxes leaves a bone bare between two
+    of them): a ray from outside the skin that no retry brings onto it
+    takes the skin point nearest its origin; far from the skin it is still
+    the clear error."""
+    from contact_edit_ext.solvers.retarget.annotate import _hit
+    a, b = finger(R, L), finger(R, L)
+    z = L / 2 + R + 0.005
+    V = np.vstack([a.V - (0, 0, z), b.V + (0, 0, z)])                     # two links, a 1 cm gap between
+    two = SurfaceMesh(V, np.vstack([a.F, b.F + len(a.V)]))
+    inside = np.array([[0.0, 0.0, -z]])
+    f, bb = _hit(two, inside, [(0.0, 1.0, 0.0)], "a bone")                 # inside a link: the ray's hit
+    assert abs(two.positions(f, bb)[0, 1] - R) < 0.002
+    gap = np.array([[0.0, 0.0, 0.0]])                                      # between the links: the nearest point
+    f, bb = _hit(two, gap, [(0.0, 1.0, 0.0)], "a bone")
+    P = two.positions(f, bb)[0]
+    d = np.linalg.norm(V - gap, axis=1).min()
+    assert np.linalg.norm(P - gap[0]) <= d + 1e-9 and abs(abs(P[2]) - 0.005) < 0.001
+    with pytest.raises(ContactEditError, match="No skin around a bone"):
+        _hit(two, [[0.0, 0.0, 1.0]], [(0.0, 1.0, 0.0)], "a bone")
