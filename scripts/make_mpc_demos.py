@@ -29,7 +29,8 @@ set on it at the default cylinder's anchors, and the lift-and-pour motion
 Hand-off (:func:`make_handoff`): opens ``assets/default_scene.blend``, solves
 the default mug grasp and pushes it out of the mug
 (``assets/retarget_scene.solve_mug_grasp``), puts the table under it
-(``motion.table_under``), generates the reach-grasp-lift-carry-place-release
+(``motion.table_under``, as a 50 cm deep block: :func:`table_block`), generates the
+reach-grasp-lift-carry-place-release
 motion (``assets/mpc_handoff.handoff_motion``), bakes it to the
 vertex-animated source ``CE_SourceHand`` with contacts by distance (3 mm);
 imports the Allegro (``import_robot_hand``, its wrapper at a 4 mm voxel);
@@ -39,7 +40,10 @@ side, :func:`palm_axis`) and pairs them: thumb -> th, index -> ff, middle ->
 mf, ring -> rf, palm -> palm, the little finger's chart empty (its contacts
 dropped, §6.2.3), the fingertip markers of the same four fingers (Area mode,
 weight ``MARKER_WEIGHT`` 0.1; the knuckle markers pull the bigger Allegro's
-palm into the mug, see docs/contact_mpc.md); runs ``retarget_run`` over the
+palm into the mug, see docs/contact_mpc.md); sets the finger charts to Anchor
+Tip, Radius 14 mm (:func:`finger_charts`); places the Allegro's armature over
+the source hand at the first frame (:func:`place_over_source`, a rigid fit of
+the tip and knuckle markers); runs ``retarget_run`` over the
 whole motion (28 control points, 3 refinement rounds, 150 pairs per frame); then
 builds the MuJoCo scene (``read_scene``: the Allegro rig, the mug free, the
 table fixed; the MuJoCo panel's default settings) at the first frame and
@@ -64,6 +68,8 @@ USED = ("tip",)                   # the ones the demonstration uses (knuckles pu
 MARKER_WEIGHT = 0.1
 FINGERS = {"thumb": "th", "index": "ff", "middle": "mf", "ring": "rf"}      # little: no Allegro finger
 GEOMS = ("visual", "collision")   # the Allegro links the wrapper is built from (import_robot_hand's geoms)
+TABLE_HALF = (0.30, 0.25, 0.25)   # m: the table block's half extents (motion.table_under's top face), see table_block()
+FINGER_ANCHOR, FINGER_RADIUS = "tip", 0.014   # hand-off/pour finger charts: the Allegro grasps with its fingertips
 
 
 def _setup():
@@ -109,17 +115,31 @@ def _bake_source(motion, rig, obj, generating):
     return {"source": objs["hand"].name, "object": obj.name, "table": objs["table"].name}
 
 
+def table_block(object_vertices, hand_vertices, half=TABLE_HALF):
+    """The table under the object (``motion.table_under``: its top face at
+    the object's lowest vertex, turned so a hand hanging below the top
+    passes its edge) as a block ``2 half[2]`` deep rather than
+    ``motion.table_under``'s 4 cm slab.  The retargeting's table term
+    pushes a penetrating target vertex out through the box's nearest face:
+    a vertex more than half the slab deep (2 cm) is pushed down, out
+    through the bottom, so a hand that once passes through a thin slab
+    stays trapped straddling it (the pour's Allegro sat with 17 % of its
+    vertices in the slab and 5 % under it from the grasp to the end).  A
+    block deeper than the hand only ever pushes it up."""
+    from assets import motion as gen
+    return gen.table_under(object_vertices, hand_vertices, half_extents=half)
+
+
 def source_scene(n_frames, fps, shift):
     """The default scene with the hand-off source motion baked: returns
     (SourceMotion, names {source, object, table}, the generating (rig, skin))."""
     from assets import mpc_handoff, retarget_scene
-    from assets import motion as gen
     from contact_edit_ext.operators import bridge
     arm, hand_obj, mug_obj, rig, hand = _default_scene()
     mug = bridge.surface_mesh(mug_obj)
     solid = retarget_scene.mug_solid(mug.V, mug.F, mug_obj.location)
     theta_grasp, _, _ = retarget_scene.solve_mug_grasp(rig, hand, mug, mug_obj.location, solid=solid)
-    table = gen.table_under(mug.V, rig.skin(theta_grasp)[0])
+    table = table_block(mug.V, rig.skin(theta_grasp)[0])
     motion = mpc_handoff.handoff_motion(rig, theta_grasp, np.array(mug_obj.matrix_world), table, solid, fps=fps,
                                         n_frames=n_frames, shift=shift)
     return motion, _bake_source(motion, rig, mug_obj, (arm, hand_obj)), (arm, hand_obj)
@@ -150,7 +170,7 @@ def bottle_scene(n_frames, fps, density=0.3):
                               bottle)                  # the demo's staged solve
     solid = gen.Solid(bottle.V, bottle.F)
     theta_grasp = gen.push_out(rig, s2.theta, solid).theta
-    table = gen.table_under(bottle.V, rig.skin(theta_grasp)[0])
+    table = table_block(bottle.V, rig.skin(theta_grasp)[0])
     motion = mpc_pour.pour_motion(rig, theta_grasp, np.array(bottle_obj.matrix_world), table, solid, fps=fps,
                                   n_frames=n_frames)
     return motion, _bake_source(motion, rig, bottle_obj, (arm, hand_obj)), (arm, hand_obj)
@@ -233,16 +253,86 @@ def annotate(names, generating, tmp, markers=USED, marker_weight=MARKER_WEIGHT, 
     return s, arm, wrapper, rep
 
 
+def _group_points(obj, names):
+    """(n, 3) world positions (m) of the single-vertex marker groups
+    ``names`` of the mesh ``obj``, evaluated (posed / vertex-animated) at
+    the scene's current frame."""
+    import bpy
+    from contact_edit_ext.operators.bridge.mesh import world_arrays
+    V, _ = world_arrays(obj, evaluated=True, depsgraph=bpy.context.evaluated_depsgraph_get())
+    out = []
+    for n in names:
+        g = obj.vertex_groups[n]
+        out.append(V[[v.index for v in obj.data.vertices if any(x.group == g.index for x in v.groups)]].mean(axis=0))
+    return np.array(out)
+
+
+def rigid_fit(P, Q):
+    """(4, 4) the rotation + translation (no scale) taking the points ``P``
+    (n, 3) closest to ``Q`` (n, 3) in least squares (Kabsch)."""
+    cp, cq = P.mean(axis=0), Q.mean(axis=0)
+    U, _, Vt = np.linalg.svd((P - cp).T @ (Q - cq))
+    d = np.sign(np.linalg.det(Vt.T @ U.T))
+    R = Vt.T @ np.diag([1.0, 1.0, d]) @ U.T
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = R, cq - R @ cp
+    return T
+
+
+def place_over_source(s, arm, wrapper, kinds=MARKERS):
+    """Put the target armature over the source hand, as an artist places a
+    robot hand before retargeting (the doorknob's ``allegro_placement``,
+    here from the annotations instead of a task frame): the rigid
+    transform that best fits the Allegro's rest marker vertices (``kinds``
+    of the four paired fingers: fingertips and knuckles) onto the source's
+    at the first retargeted frame (both hands open there), applied to the
+    armature's world matrix.  The retargeted root angles are then small
+    (about this frame) instead of about the world origin, where they sat
+    near the Euler XYZ gimbal lock (Y ~ -90 deg).  Returns the fit's RMS
+    residual (m) and the applied (4, 4)."""
+    import bpy
+    from mathutils import Matrix
+    sc = bpy.context.scene
+    frame = s.frame_start if s.frame_start >= 0 else sc.frame_start
+    current = sc.frame_current
+    sc.frame_set(frame)
+    src = _group_points(s.source, [f"{k} {f}" for f in FINGERS for k in kinds])
+    sc.frame_set(current)
+    tgt = _group_points(wrapper, [f"{k} {t}" for t in FINGERS.values() for k in kinds])
+    T = rigid_fit(tgt, src)
+    arm.matrix_world = Matrix((T @ np.array(arm.matrix_world)).tolist())
+    bpy.context.view_layer.update()
+    moved = tgt @ T[:3, :3].T + T[:3, 3]
+    return float(np.sqrt(((moved - src) ** 2).sum(axis=1).mean())), T
+
+
+def finger_charts(s, anchor="base", radius=0.0):
+    """Set the finger charts' (not the palm's) Anchor ('base' or 'tip')
+    and Radius (m, 0 = the Chart Radius) in the Retarget panel ``s``.
+    The hand-off and pour use Tip and 14 mm (docs/retargeting.md,
+    "annotating it for its fingertips"): the Allegro's fingers are longer
+    than the source's, so Base stretches the contact pattern along them,
+    Tip keeps each contact's distance from the fingertip; 14 mm (a quarter
+    of the source fingers' girth) drops the thenar and between-finger
+    contacts the Allegro has no skin for."""
+    for c in s.charts:
+        if c.target_patch and c.source_patch != "palm axis":
+            c.anchor, c.radius = anchor.upper(), float(radius)
+
+
 def make_demo(out, n_frames=96, fps=24.0, shift=0.15, n_control=28, rounds=3, max_pairs=150, workers=1,
                  frame_range=None, tmp=None, markers=USED, marker_weight=MARKER_WEIGHT, task="handoff",
-                 geoms="visual"):
+                 geoms="visual", place=True, anchor=FINGER_ANCHOR, radius=FINGER_RADIUS):
     """Build, retarget, export and check the demonstration of ``task``
     ('handoff' or 'pour'); returns
     (MPCDemo, summary dict).  ``n_control`` control points of the retargeted
     curves, ``rounds`` refinement rounds, ``max_pairs`` contact pairs per
     frame, ``frame_range`` (first, last) scene frames to retarget (default
     the whole motion: scene frames 1..n_frames), ``geoms`` the Allegro
-    links the wrapper (and the simulated hand's hulls) are built from."""
+    links the wrapper (and the simulated hand's hulls) are built from;
+    ``place`` puts the Allegro over the source hand first
+    (:func:`place_over_source`); ``anchor`` / ``radius`` (m) the finger
+    charts' Anchor and Radius (:func:`finger_charts`)."""
     import tempfile
     import bpy
     from assets import mpc_handoff
@@ -263,6 +353,8 @@ def make_demo(out, n_frames=96, fps=24.0, shift=0.15, n_control=28, rounds=3, ma
     t["import_annotate_s"] = time.perf_counter() - t0
     if frame_range is not None:
         s.frame_start, s.frame_end = (int(f) for f in frame_range)
+    placed = place_over_source(s, arm, wrapper)[0] if place else None
+    finger_charts(s, anchor, radius)
     t0 = time.perf_counter()
     rr = tmp / "retarget.json"
     assert bpy.ops.contact_edit.retarget_run(n_control=int(n_control), rounds=int(rounds), max_pairs=int(max_pairs),
@@ -288,7 +380,7 @@ def make_demo(out, n_frames=96, fps=24.0, shift=0.15, n_control=28, rounds=3, ma
             "pairs": int(tmap.pairs), "contacts": int(tmap.contacts), "rounds": int(rounds),
             "max_pairs": int(max_pairs), "markers": list(markers), "marker_weight": float(marker_weight),
             "allegro_dofs": int(imp["dofs"]), "geoms": geoms, "wrapper_faces": int(imp["wrapper_faces"]),
-            "table": table.name,
+            "table": table.name, "placed_over_source_rms_m": placed, "finger_charts": [anchor, float(radius)],
             "place_m": float(np.linalg.norm(M[-1, :3, 3] - M[0, :3, 3]))}
     demo = mpc_handoff.demo_from_task(mpc_task, read.sim, mug.name, theta, M, meta)
     t["task_s"] = time.perf_counter() - t0
@@ -301,12 +393,14 @@ def make_demo(out, n_frames=96, fps=24.0, shift=0.15, n_control=28, rounds=3, ma
                                                       for k in ("object", "self", "table")}}
     path = mpc_handoff.save_demo(out, demo)
     return demo, {"file": str(path), "bytes": path.stat().st_size, **{k: demo.meta[k] for k in
-                  ("pairs", "contacts", "frames", "fps", "place_m", "timings_s", "rebuild_check")},
+                  ("pairs", "contacts", "frames", "fps", "place_m", "placed_over_source_rms_m", "finger_charts",
+                   "timings_s", "rebuild_check")},
                   "retarget": {k: rep[k] for k in ("timings", "refine", "fit", "metrics") if k in rep}}
 
 
 def make_doorknob(out, n_control=28, rounds=3, max_pairs=150, workers=1, frame_range=None, tmp=None, markers=USED,
-                  marker_weight=MARKER_WEIGHT, check_frames=7, weight_object=0.0, geoms="visual"):
+                  marker_weight=MARKER_WEIGHT, check_frames=7, weight_object=0.0, geoms="visual", anchor="base",
+                  radius=0.0):
     """The doorknob demonstration (``assets/mpc_doorknob``): source
     (:func:`knob_scene`), the hand-off's annotations, ``retarget_run``, the
     result converted onto the doorknob model and checked (the model's
@@ -332,6 +426,7 @@ def make_doorknob(out, n_control=28, rounds=3, max_pairs=150, workers=1, frame_r
     from mathutils import Matrix                 # the Allegro placed at the door: its root's bounds are +-2 hand sizes
     arm.matrix_world = Matrix(kd.allegro_placement().tolist())
     bpy.context.view_layer.update()
+    finger_charts(s, anchor, radius)
     rr = tmp / "retarget.json"
     assert bpy.ops.contact_edit.retarget_run(n_control=int(n_control), rounds=int(rounds), max_pairs=int(max_pairs),
                                              workers=int(workers), measure_every=max(1, motion.n_frames // 4),

@@ -157,13 +157,13 @@ def finger_chains(arm_obj, root=None):
 def _finger(arm_obj, name, chain, palm_axis, to_local):
     """FingerBones of a chain in the skin's object space (``to_local`` the
     4x4 skin <- world matrix)."""
-    from ...solvers.retarget.annotate import FingerBones
+    from ...solvers.retarget.annotate import FingerBones, consistent_palm
     M = to_local @ np.array(arm_obj.matrix_world)
     i, sign = PALM_AXES[palm_axis]
     H = np.array([M @ np.append(np.array(b.head_local), 1.0) for b in chain])[:, :3]
     T = np.array([M @ np.append(np.array(b.tail_local), 1.0) for b in chain])[:, :3]
     Z = np.array([sign * (M[:3, :3] @ np.array(b.matrix_local)[:3, i]) for b in chain])
-    return FingerBones(name, H, T, Z / np.linalg.norm(Z, axis=1, keepdims=True))
+    return FingerBones(name, H, T, consistent_palm(Z / np.linalg.norm(Z, axis=1, keepdims=True)))
 
 
 def _vertex_group(obj, name, vertices):

@@ -38,6 +38,18 @@ class FingerBones:
     palm: np.ndarray
 
 
+def consistent_palm(palm):
+    """(k, 3) a chain's palm-side directions, each one that points against
+    the last (distal) bone's flipped: a robot's abduction link, whose bone
+    frame follows its joint axis, can face the back of the finger (the
+    Allegro's ff/mf/rf base bones: -Z where the others are +Z), which put
+    the axis's start and the knuckle marker on the wrong side.  A direction
+    perpendicular to the distal one is kept (the thumb's base)."""
+    Z = np.array(palm, float).reshape(-1, 3)
+    Z[Z @ Z[-1] < -1e-6] *= -1.0
+    return Z
+
+
 JITTER = 0.03          # radians: a missed ray is retried tilted by this much (8 directions, then twice as far)
 NEAR_SKIN = 0.05       # x the skin's bounding diagonal: a ray from outside the skin this near takes the nearest point
 

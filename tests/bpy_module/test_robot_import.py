@@ -100,6 +100,43 @@ def test_collision_geoms_build_the_links_and_the_wrapper_mujoco_collides(allegro
                 ob.remove(ob[n])
 
 
+def test_annotate_from_bones_puts_every_finger_axis_on_the_pads(allegro):
+    """The Allegro's ff/mf/rf base (abduction) bones face -Z where the
+    flexion bones face +Z (their frames follow the joint axes): each bone's
+    palm side is oriented with the distal bone's (``consistent_palm``), so
+    every finger axis starts on the pad side of its base link and the
+    knuckle marker sits on the back."""
+    from contact_edit_ext.operators.retarget import annotations as ann
+    from contact_edit_ext.operators.store.reading import read
+    from contact_edit_ext.solvers.retarget.annotate import consistent_palm
+    _, arm, wrapper, _ = allegro
+    Z = np.array([[0, 0, -1.0], [0, 0, 1.0], [0, 1.0, 0], [0, 0, 1.0]])
+    np.testing.assert_array_equal(consistent_palm(Z), [[0, 0, 1.0], [0, 0, 1.0], [0, 1.0, 0], [0, 0, 1.0]])
+    ann.annotate_from_bones(wrapper, arm, palm_axis="Z", prefix="check ")
+    try:
+        mesh = ann.surface(wrapper)
+        to_local = np.linalg.inv(np.array(wrapper.matrix_world))
+        _, chains = ann.finger_chains(arm)
+        for name, chain in chains:
+            if name == "th":
+                continue
+            fb = ann._finger(arm, name, chain, "Z", to_local)
+            assert fb.palm[0] @ fb.palm[-1] > 0.99, name
+            item = [it for it in wrapper.contact_edit.patches if it.name == f"check {name} axis"][0]
+            ax = read(wrapper, item).axis
+            start = mesh.positions(np.array([ax.start_face]), np.reshape(ax.start_bary, (1, 3)))[0]
+            mid = 0.5 * (fb.heads[0] + fb.tails[0])
+            assert (start - mid) @ fb.palm[0] > 0.0, name                      # on the pad side of the base link
+            knuckle = mesh.V[[v.index for v in wrapper.data.vertices
+                              if wrapper.vertex_groups[f"check knuckle {name}"].index in [g.group for g in v.groups]]]
+            assert ((knuckle - fb.heads[0]) @ fb.palm[0] < 0).all(), name      # on the back
+    finally:
+        for it in [i for i, it in enumerate(wrapper.contact_edit.patches) if it.name.startswith("check ")][::-1]:
+            wrapper.contact_edit.patches.remove(it)
+        for g in [g for g in wrapper.vertex_groups if g.name.startswith("check ")]:
+            wrapper.vertex_groups.remove(g)
+
+
 def test_the_blender_rig_matches_mujoco_kinematics(allegro):
     """FK of the rig read back from the armature (float32 bone matrices)
     = mj_kinematics of the original model, through the stored joint map."""

@@ -125,12 +125,13 @@ def test_the_scripted_demonstration_stays_reachable():
 
 def test_the_retargeted_demonstration_replayed_open_loop(task):
     """Measured, not a target: replayed open loop (the study's reference), the retargeted grasp turns the knob
-    past the latch (45 deg) but loses it there: the return spring brings it back onto the strike (33.6 deg) and
-    the door stays shut; contact is lost about half-way (TTF 52 %)."""
+    only to 11.6 deg, short of the latch (33.7 deg), and the door stays shut; contact is lost about half-way
+    (TTF 51 %).  The demonstration made before the annotation's palm sides were made consistent (the
+    Allegro's base bones, ``consistent_palm``; its retarget 6.21 against 6.15 mm) turned it to 34.6 deg."""
     from contact_edit_ext.solvers.sim import mpc
     b = mpc.BUDGET
     r = mpc.track(task, b.replace(samples=2, sigma2=0.0, horizon=b.plan_timestep))
     assert (r.best == 0).all()                                             # identical samples: the nominal
-    assert r.completion["knob_max_deg"] > np.degrees(mt.latch_angle()) and r.completion["latch_released"]
+    assert 5.0 < r.completion["knob_max_deg"] < np.degrees(mt.latch_angle()) and not r.completion["latch_released"]
     assert not r.completion["completed"] and r.completion["door_max_deg"] < 2.0
     assert r.ttf.failed and 40 < r.ttf.percent < 60

@@ -85,18 +85,21 @@ def test_completion_rule(task):
     assert q.shape == (rows, nq)
 
 
-def test_open_loop_replay_holds_the_mug(task):
+def test_open_loop_replay_drops_the_mug(task):
     """The retargeted motion replayed open loop (PD on its spline, 2x
-    slower): the Allegro picks the mug up and never loses it (measured:
-    TTF 100 %, lifted 8.6 cm, never 2 cm below the demonstrated height) but
-    the mug turns in the grasp and ends 12.6 cm from the second location."""
+    slower): measured TTF 26 %, the mug lifted 1.0 cm, knocked over (90
+    deg) and dropped.  The replay is fragile: the demonstration made before
+    the annotation's palm sides were made consistent (the Allegro's base
+    bones, ``consistent_palm``), whose retarget measures the same (4.81 mm,
+    0.74 % against 4.81 mm, 0.76 %), held it (TTF 100 %, placed 4.4 cm off);
+    the one before the Allegro was placed over the source held it too
+    (12.6 cm off, turned 90 deg)."""
     from contact_edit_ext.solvers.sim import mpc
     base = mpc.BUDGET
     r = mpc.track(task, base.replace(samples=2, sigma2=0.0, horizon=base.plan_timestep))
     c = r.completion
-    assert r.ttf.percent == 100.0 and not c["dropped"] and c["max_drop_m"] < 0.025
-    assert 0.07 < c["lift_m"] < 0.11
-    assert 0.08 < c["final_position_error_m"] < 0.17 and not c["completed"]
+    assert c["dropped"] and not c["completed"] and c["lift_m"] < 0.03
+    assert 15.0 < r.ttf.percent < 40.0
 
 
 def test_bad_demonstration_files(tmp_path):
@@ -181,12 +184,15 @@ def test_the_demonstrated_bottle_is_lifted_and_tilted(pour):
 
 
 def test_pour_open_loop_replay_drops_the_bottle(pour):
-    """Measured: the retargeted index finger sits ~2 cm inside the bottle;
-    replayed open loop the bottle is pushed over on the table (lifted
-    < 1 cm, lying at ~90 deg: tilted enough, but dropped), TTF 28.9 %."""
+    """Measured: replayed open loop the bottle is pushed over on the table
+    (lifted 1.7 cm, lying at 90 deg: tilted enough, but dropped), TTF 10.2 %
+    (28.9 % before the Allegro was placed over the source, its finger charts
+    anchored at the tip and the table made a deep block: the retarget's
+    contact distance 85.8 -> 7.7 mm, but the root still spins ~270 deg where
+    the contacts start, docs/contact_mpc.md)."""
     from contact_edit_ext.solvers.sim import mpc
     base = mpc.BUDGET
     r = mpc.track(pour, base.replace(samples=2, sigma2=0.0, horizon=base.plan_timestep))
     c = r.completion
     assert c["dropped"] and not c["completed"] and c["lift_m"] < 0.03
-    assert 10.0 < r.ttf.percent < 50.0
+    assert 5.0 < r.ttf.percent < 20.0
