@@ -38,9 +38,10 @@ annotates both hands from their bones (``annotate_from_bones``: per-finger
 axes, tip and knuckle markers; the Allegro's palm axis on its palm bone's -Z
 side, :func:`palm_axis`) and pairs them: thumb -> th, index -> ff, middle ->
 mf, ring -> rf, palm -> palm, the little finger's chart empty (its contacts
-dropped, §6.2.3), the fingertip markers of the same four fingers (Area mode,
-weight ``MARKER_WEIGHT`` 0.1; the knuckle markers pull the bigger Allegro's
-palm into the mug, see docs/contact_mpc.md); sets the finger charts to Anchor
+dropped, §6.2.3), the tip and knuckle markers of the same four fingers (Area
+mode, weight ``MARKER_WEIGHT`` 0.1: the tips alone, nearly on one line for
+the open hand, leave the palm's turn about that line free, see
+docs/contact_mpc.md); sets the finger charts to Anchor
 Tip, Radius 14 mm (:func:`finger_charts`); places the Allegro's armature over
 the source hand at the first frame (:func:`place_over_source`, a rigid fit of
 the tip and knuckle markers); runs ``retarget_run`` over the
@@ -64,7 +65,7 @@ OUT = ROOT / "assets" / "mpc_demos"
 ALLEGRO = ROOT / "assets" / "hands" / "allegro" / "right_hand.xml"
 MARKERS = ("tip", "knuckle")     # the markers annotate_from_bones draws
 PALM = True                       # a palm chart on the Allegro (keeps its palm on the mug, not inside it)
-USED = ("tip",)                   # the ones the demonstration uses (knuckles pull the bigger Allegro palm into the mug)
+USED = MARKERS                    # both: the knuckles fix the palm's turn about the line of the tips (docs/contact_mpc.md)
 MARKER_WEIGHT = 0.1
 FINGERS = {"thumb": "th", "index": "ff", "middle": "mf", "ring": "rf"}      # little: no Allegro finger
 GEOMS = ("visual", "collision")   # the Allegro links the wrapper is built from (import_robot_hand's geoms)

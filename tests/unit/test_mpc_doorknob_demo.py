@@ -125,13 +125,13 @@ def test_the_scripted_demonstration_stays_reachable():
 
 def test_the_retargeted_demonstration_replayed_open_loop(task):
     """Measured, not a target: replayed open loop (the study's reference), the retargeted grasp turns the knob
-    only to 11.6 deg, short of the latch (33.7 deg), and the door stays shut; contact is lost about half-way
-    (TTF 51 %).  The demonstration made before the annotation's palm sides were made consistent (the
-    Allegro's base bones, ``consistent_palm``; its retarget 6.21 against 6.15 mm) turned it to 34.6 deg."""
+    to 62.5 deg, past the latch (33.7 deg), and pulls the door open to 34.5 deg: completed, contact kept to the
+    end (TTF 100 %).  The demonstrations before the knuckle markers were used (the fingertips alone leave the
+    palm's turn about their line free) turned the knob to 11.6-34.6 deg and left the door shut (TTF 51 %)."""
     from contact_edit_ext.solvers.sim import mpc
     b = mpc.BUDGET
     r = mpc.track(task, b.replace(samples=2, sigma2=0.0, horizon=b.plan_timestep))
     assert (r.best == 0).all()                                             # identical samples: the nominal
-    assert 5.0 < r.completion["knob_max_deg"] < np.degrees(mt.latch_angle()) and not r.completion["latch_released"]
-    assert not r.completion["completed"] and r.completion["door_max_deg"] < 2.0
-    assert r.ttf.failed and 40 < r.ttf.percent < 60
+    assert r.completion["knob_max_deg"] > 50.0 and r.completion["latch_released"]
+    assert r.completion["completed"] and 25.0 < r.completion["door_max_deg"] < 45.0
+    assert not r.ttf.failed and r.ttf.percent == 100.0

@@ -34,7 +34,7 @@ def task(demo):
 def test_the_task_is_the_allegro_the_mug_and_the_table(demo, task):
     m = task.model
     assert m.nu == 28 and len(demo.meta["dof_names"]) == 22          # 22 rig DOFs + the 6 of the floating base
-    assert demo.meta["allegro_dofs"] == 22 and demo.meta["markers"] == ["tip"]
+    assert demo.meta["allegro_dofs"] == 22 and demo.meta["markers"] == ["tip", "knuckle"]
     names = {m.body(i).name for i in range(m.nbody)}
     assert {"CE_Mug", "CE_Table", "bone.palm", "bone.th_distal"} <= names
     assert task.spline.n_dofs == m.nu and task.n_frames == 96
@@ -85,21 +85,22 @@ def test_completion_rule(task):
     assert q.shape == (rows, nq)
 
 
-def test_open_loop_replay_drops_the_mug(task):
+def test_open_loop_replay_carries_the_mug(task):
     """The retargeted motion replayed open loop (PD on its spline, 2x
-    slower): measured TTF 26 %, the mug lifted 1.0 cm, knocked over (90
-    deg) and dropped.  The replay is fragile: the demonstration made before
-    the annotation's palm sides were made consistent (the Allegro's base
-    bones, ``consistent_palm``), whose retarget measures the same (4.81 mm,
-    0.74 % against 4.81 mm, 0.76 %), held it (TTF 100 %, placed 4.4 cm off);
-    the one before the Allegro was placed over the source held it too
-    (12.6 cm off, turned 90 deg)."""
+    slower): measured TTF 100 %, the mug lifted 10.0 cm, never 6 mm below
+    the demonstrated height, placed 2.5 cm from the second location (8 deg
+    turned): just outside the 2 cm of "completed".  The demonstrations
+    before the knuckle markers were used (the fingertips alone leave the
+    palm's turn about their line free) ranged from dropping it (TTF 26 %)
+    to placing it 4.4-12.6 cm off, with the same retarget contact error."""
     from contact_edit_ext.solvers.sim import mpc
     base = mpc.BUDGET
     r = mpc.track(task, base.replace(samples=2, sigma2=0.0, horizon=base.plan_timestep))
     c = r.completion
-    assert c["dropped"] and not c["completed"] and c["lift_m"] < 0.03
-    assert 15.0 < r.ttf.percent < 40.0
+    assert r.ttf.percent == 100.0 and not c["dropped"] and c["max_drop_m"] < 0.012
+    assert 0.09 < c["lift_m"] < 0.11
+    assert 0.02 < c["final_position_error_m"] < 0.035 and c["final_rotation_error_deg"] < 15.0
+    assert not c["completed"]
 
 
 def test_bad_demonstration_files(tmp_path):
@@ -185,14 +186,13 @@ def test_the_demonstrated_bottle_is_lifted_and_tilted(pour):
 
 def test_pour_open_loop_replay_drops_the_bottle(pour):
     """Measured: replayed open loop the bottle is pushed over on the table
-    (lifted 1.7 cm, lying at 90 deg: tilted enough, but dropped), TTF 10.2 %
-    (28.9 % before the Allegro was placed over the source, its finger charts
-    anchored at the tip and the table made a deep block: the retarget's
-    contact distance 85.8 -> 7.7 mm, but the root still spins ~270 deg where
-    the contacts start, docs/contact_mpc.md)."""
+    (lifted 5 mm, lying at 90 deg: tilted enough, but dropped), TTF 27.7 %
+    (the retarget: 6.35 mm, 1.3 % hand-object; before the Allegro was placed
+    over the source, its finger charts anchored at the tip, the table made a
+    deep block and the knuckle markers used: 85.8 mm, 15 %, TTF 28.9 %)."""
     from contact_edit_ext.solvers.sim import mpc
     base = mpc.BUDGET
     r = mpc.track(pour, base.replace(samples=2, sigma2=0.0, horizon=base.plan_timestep))
     c = r.completion
     assert c["dropped"] and not c["completed"] and c["lift_m"] < 0.03
-    assert 5.0 < r.ttf.percent < 20.0
+    assert 20.0 < r.ttf.percent < 35.0
