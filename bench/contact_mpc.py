@@ -317,8 +317,9 @@ def main(argv=None):
     ap.add_argument("--png", default=None, help="study: the box plot (default docs/images/contact_mpc<_task>_ttf.png)")
     a = ap.parse_args(argv)
     suffix = TASKS[a.task][5]
-    a.json = a.json or str(ROOT / "out" / f"contact_mpc_study{suffix}.json")
-    a.png = a.png or str(ROOT / "docs" / "images" / f"contact_mpc{suffix}_ttf.png")
+    thesis = "_thesis" if a.thesis else ""                 # a thesis-settings study keeps the budget one's files
+    a.json = a.json or str(ROOT / "out" / f"contact_mpc_study{thesis}{suffix}.json")
+    a.png = a.png or str(ROOT / "docs" / "images" / f"contact_mpc{suffix}{thesis}_ttf.png")
     from _report import write_block
     if a.study:
         over = {k: v for k, v in (("samples", a.samples), ("horizon", a.horizon), ("replan_ms", a.replan_ms))
