@@ -53,10 +53,15 @@ class _Step(JobOperator):
     """Shared reading of the objects and options; ``self.rep`` the report."""
     bl_options = {"REGISTER", "UNDO"}
 
+    def option_source(self, context):
+        """Where the options are read: the panel's settings with *Use Panel
+        Settings*, else the operator's own properties."""
+        return settings(context) if self.use_panel_settings else self
+
     def pipeline_options(self, context):
         """The pipeline options (operator's, or the panel's)."""
         from ...solvers.retarget.pipeline import RetargetOptions
-        src = settings(context) if self.use_panel_settings else self
+        src = self.option_source(context)
         w = {k: getattr(src, f"weight_{k}") for k in ("marker", "distance", "normal", "table", "object", "prior")}
         self.measure_step = src.measure_every
         return RetargetOptions(contact_mode=src.contact_mode.lower(), contact_threshold=src.contact_threshold,
@@ -129,7 +134,7 @@ class _Step(JobOperator):
         sess = state.session(context)
         sess.require("contacts")
         t = time.perf_counter()
-        src = s if self.use_panel_settings else self                 # the operator's chart options, as the others
+        src = self.option_source(context)
         atlas = atlas_from_settings(context, s, radius=src.chart_radius, scales=src.chart_scales)
         markers = markers_from_settings(s)
         contacts = sess.source_contacts

@@ -114,8 +114,9 @@ def apply(s, name):
     if data.get("chart_scales", "EXPLICIT") not in ("EXPLICIT", "AUTO"):
         raise ContactEditError(f"Preset {name!r}: chart_scales must be EXPLICIT or AUTO, "
                                f"got {data['chart_scales']!r}")
+    from ...solvers.retarget.atlas import ANCHORS
     for c in data.get("charts", ()):
-        if c.get("anchor", "BASE") not in ("BASE", "TIP"):
+        if c.get("anchor", "BASE") not in {a.upper() for a in ANCHORS}:
             raise ContactEditError(f"Preset {name!r}: a chart's anchor must be BASE or TIP, got {c['anchor']!r}")
         r = c.get("radius", 0.0)
         if isinstance(r, bool) or not isinstance(r, (int, float)) or not 0.0 <= r <= 10.0:
